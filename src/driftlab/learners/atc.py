@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from driftlab.errors import DriftlabError
-from driftlab.learners.base import Learner, check_int
+from driftlab.learners.base import Learner
+from driftlab.validate import check_int
 
 
 class ATC(Learner):

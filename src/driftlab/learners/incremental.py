@@ -13,7 +13,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from driftlab.learners.base import Learner, check_fraction
+from driftlab.learners.base import Learner
+from driftlab.validate import check_fraction
 
 
 class IncrementalAverage(Learner):

@@ -8,6 +8,7 @@ import numpy as np
 
 from driftlab.errors import DriftlabError
 from driftlab.noise.base import NoiseModel, as_shape
+from driftlab.validate import check_int
 
 
 class Schedule(NoiseModel):
@@ -24,10 +25,8 @@ class Schedule(NoiseModel):
     def __init__(self, models: Sequence[NoiseModel], steps_per_segment: int) -> None:
         if not models:
             raise DriftlabError("a noise schedule needs at least one model")
-        if isinstance(steps_per_segment, bool) or int(steps_per_segment) != steps_per_segment or steps_per_segment < 1:
-            raise DriftlabError(f"steps per segment must be an integer >= 1, got {steps_per_segment!r}")
         self.models = list(models)
-        self.steps_per_segment = int(steps_per_segment)
+        self.steps_per_segment = check_int("steps_per_segment", steps_per_segment, 1)
         self.label = " → ".join(m.label for m in self.models)
 
     def segment_of(self, steps: np.ndarray | int) -> np.ndarray:

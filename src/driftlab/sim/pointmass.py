@@ -37,6 +37,7 @@ import numpy as np
 from driftlab.errors import DriftlabError
 from driftlab.learners import Learner
 from driftlab.noise import NoiseModel
+from driftlab.validate import check_int
 
 LOOPS = ("open", "closed")
 FEEDS = ("raw", "residual")
@@ -128,8 +129,6 @@ def simulate(
     >>> bool(abs(run.final_correction_cm.mean() - 5.0) < 0.1)
     True
     """
-    for name, value in (("n_steps", n_steps), ("n_reps", n_reps)):
-        if isinstance(value, bool) or int(value) != value or value < 1:
-            raise DriftlabError(f"{name} must be an integer >= 1, got {value!r}")
-    eps = noise.sample_steps(rng, int(n_steps), (int(n_reps),))
+    n_steps, n_reps = check_int("n_steps", n_steps, 1), check_int("n_reps", n_reps, 1)
+    eps = noise.sample_steps(rng, n_steps, (n_reps,))
     return run_point_mass(learner, eps, loop=loop, feed=feed)

@@ -1,0 +1,164 @@
+"""A simulated overhead camera: arena centimetres in, noisy pixel detections out.
+
+Thesis §6.1.1 (spec §5.1): one camera looks down on a 4 × 3 m arena and delivers
+1600 × 1200 px images, i.e. 4 px/cm; the ``tracking`` node finds each Sphero in the image
+and publishes its position ``p_real`` in pixels.  Reflections on the floor sometimes make a
+detection jump to a wrong place (§6.3, §6.4), and a tracker can lose a robot for a frame.
+
+Frames and units
+    Arena centimetres and image pixels share one origin and one set of axes: the top-left
+    corner of the image, x to the right, y **down** (as in an image).  So the mapping is a
+    pure scale, ``px = px_per_cm · cm``.
+
+What one observation does, per robot and frame (the draws are independent):
+    1. A robot whose true position lies outside the image is not detected.
+    2. A detected robot is *dropped* with probability ``drop_probability``: the tracker
+       returns nothing (``valid`` False, position NaN).
+    3. Otherwise the detection is a *reflection* with probability ``reflection_probability``:
+       it lands on a wrong place, uniformly anywhere in the image when
+       ``reflection_spots_px`` is None, else on one of those fixed spots (a lamp's glare on
+       the floor), chosen uniformly.  The tracker cannot tell: ``valid`` stays True.
+    4. Gaussian noise with standard deviation ``noise_std_px`` is added to every detection
+       (true or reflected), independently per axis.
+
+Defaults not published by the thesis, chosen and stated here: 30 fps (a common rate for a
+1600 × 1200 camera); 1 px noise (a quarter of a centimetre: a blob centroid on a 30 px
+robot); a reflection probability of 1e-4 per robot and frame (about ten jumps per robot
+per hour at 30 fps, a few of which fall inside a measured pass: of the order of the "one
+or two" outlier passes the thesis removed per file, §6.2); a drop probability of 1 %.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from driftlab.errors import DriftlabError
+
+PX_PER_CM = 4.0
+"""Image scale of the thesis's arena: 1600 px over 400 cm (thesis §6.1.1)."""
+
+
+def _require_positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise DriftlabError(f"{name} = {value!r}: expected a finite number > 0")
+
+
+def _require_probability(name: str, value: float) -> None:
+    if not 0.0 <= value <= 1.0:
+        raise DriftlabError(f"{name} = {value!r}: expected a probability in [0, 1]")
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Parameters of the simulated overhead camera (thesis §6.1.1, §6.3).
+
+    Attributes:
+        width_px, height_px: image size in pixels (1600 × 1200).
+        px_per_cm: image scale (4 px/cm: 4 × 3 m arena).
+        frame_rate_hz: frames per second (30, an assumption: the thesis gives none).
+        noise_std_px: standard deviation of the Gaussian position noise per axis, px.
+        reflection_probability: chance per robot and frame that the detection jumps to a
+            reflection instead of the robot.
+        reflection_spots_px: None for reflections uniformly anywhere in the image, or a
+            sequence of fixed (x, y) spots in px, all inside the image; stored as a tuple
+            of float pairs.
+        drop_probability: chance per robot and frame that the tracker reports nothing.
+
+    See the module docstring for the frame convention and the order of the effects.
+    """
+
+    width_px: int = 1600
+    height_px: int = 1200
+    px_per_cm: float = PX_PER_CM
+    frame_rate_hz: float = 30.0
+    noise_std_px: float = 1.0
+    reflection_probability: float = 1e-4
+    reflection_spots_px: tuple[tuple[float, float], ...] | None = None
+    drop_probability: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("width_px", "height_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+                raise DriftlabError(f"{name} = {value!r}: expected a whole number of pixels > 0")
+        _require_positive("px_per_cm", self.px_per_cm)
+        _require_positive("frame_rate_hz", self.frame_rate_hz)
+        if not (math.isfinite(self.noise_std_px) and self.noise_std_px >= 0):
+            raise DriftlabError(f"noise_std_px = {self.noise_std_px!r}: expected a finite number >= 0")
+        _require_probability("reflection_probability", self.reflection_probability)
+        _require_probability("drop_probability", self.drop_probability)
+        if self.reflection_spots_px is not None:
+            spots = np.asarray(self.reflection_spots_px, dtype=float)
+            if spots.ndim != 2 or spots.shape[0] == 0 or spots.shape[1] != 2:
+                raise DriftlabError(
+                    f"reflection_spots_px has shape {spots.shape}: expected (S, 2) with S >= 1"
+                )
+            if not np.all(self._in_image(spots)):
+                raise DriftlabError(
+                    f"reflection_spots_px = {self.reflection_spots_px!r}: expected every spot "
+                    f"inside the {self.width_px} × {self.height_px} px image"
+                )
+            object.__setattr__(self, "reflection_spots_px", tuple(map(tuple, spots.tolist())))
+
+    @property
+    def frame_interval_s(self) -> float:
+        """Time between two frames, s (1 / frame_rate_hz)."""
+        return 1.0 / self.frame_rate_hz
+
+    def cm_to_px(self, values_cm: npt.ArrayLike) -> np.ndarray:
+        """Arena centimetres to image pixels, any shape (positions (..., 2) or lengths).
+
+        Same origin and axes in both frames (top-left, x right, y down), so this is exact
+        scaling by ``px_per_cm``.
+        """
+        return np.asarray(values_cm, dtype=float) * self.px_per_cm
+
+    def px_to_cm(self, values_px: npt.ArrayLike) -> np.ndarray:
+        """Image pixels to arena centimetres, any shape; the inverse of :meth:`cm_to_px`."""
+        return np.asarray(values_px, dtype=float) / self.px_per_cm
+
+    def observe(
+        self, positions_cm: npt.ArrayLike, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """What the tracker reports for robots at true positions ``positions_cm``.
+
+        Args:
+            positions_cm: true positions in arena cm, shape (N, 2) for one frame of N
+                robots, or any (..., 2), e.g. (N, T, 2) for T frames at once.  Finite.
+            rng: the only source of randomness.  Every call draws the same amount from it
+                whatever happens, so equal seeds give equal outputs.
+
+        Returns:
+            ``(positions_px, valid)``: detections in px with shape (..., 2), NaN where not
+            detected; and the (...,)-shaped boolean mask of detections (False for robots
+            outside the image or dropped; True for reflections, which look valid).
+        """
+        true_cm = np.asarray(positions_cm, dtype=float)
+        if true_cm.ndim < 1 or true_cm.shape[-1] != 2:
+            raise DriftlabError(f"positions_cm has shape {true_cm.shape}: expected (N, 2) or (..., 2)")
+        if not np.all(np.isfinite(true_cm)):
+            raise DriftlabError("positions_cm contains NaN or infinity: expected finite positions")
+        true_px = self.cm_to_px(true_cm)
+        shape = true_px.shape[:-1]
+
+        dropped = rng.random(shape) < self.drop_probability
+        reflected = rng.random(shape) < self.reflection_probability
+        noise_px = rng.normal(0.0, self.noise_std_px, true_px.shape)
+        if self.reflection_spots_px is None:
+            reflection_px = rng.uniform((0.0, 0.0), (self.width_px, self.height_px), true_px.shape)
+        else:
+            spots = np.asarray(self.reflection_spots_px)
+            reflection_px = spots[rng.integers(len(spots), size=shape)]
+
+        valid = self._in_image(true_px) & ~dropped
+        detected_px = np.where(reflected[..., None], reflection_px, true_px) + noise_px
+        return np.where(valid[..., None], detected_px, np.nan), valid
+
+    def _in_image(self, positions_px: np.ndarray) -> np.ndarray:
+        """(...,) mask of positions (..., 2) px inside the image [0, width] × [0, height]."""
+        x, y = positions_px[..., 0], positions_px[..., 1]
+        return (x >= 0) & (x <= self.width_px) & (y >= 0) & (y <= self.height_px)

@@ -1,0 +1,172 @@
+"""The ``driftlab`` command line.  Every command is a thin shell over one library call.
+
+User mistakes (a bad value, an unreadable file, an unknown name) print one line,
+``driftlab: error: …``, on standard error and exit with status 2, writing nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import click
+
+from driftlab.errors import DriftlabError
+
+
+@contextmanager
+def _progress(quiet: bool) -> Iterator[Callable[[str], None]]:
+    """A spinner with the current stage on a terminal; silent with --quiet, in CI or piped."""
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    if quiet or os.environ.get("CI") or not console.is_terminal:
+        yield lambda _stage: None
+        return
+    with console.status("starting") as status:
+        yield lambda stage: status.update(f"[bold]{stage}[/]")
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="driftlab")
+def cli() -> None:
+    """driftlab: learn and correct the motion error of small rolling robots."""
+
+
+# ---------------------------------------------------------------------------- reproduce
+@cli.group()
+def reproduce() -> None:
+    """Reproduce the thesis's experiments: tables, figures and a report."""
+
+
+@reproduce.command("simulation")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("results/simulation"),
+              show_default=True, help="Directory for the CSV files, report.md and figures/.")
+@click.option("--reps", type=int, default=100, show_default=True, help="Repetitions per configuration (>= 2).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("--no-figures", is_flag=True, help="Skip the PNG figures (the report then has none).")
+@click.option("--quiet", "-q", is_flag=True, help="No progress and no summary.")
+def reproduce_simulation_cmd(out_dir: Path, reps: int, seed: int, no_figures: bool, quiet: bool) -> None:
+    """The simulation study of thesis §5.2 and the closed-loop ablation.
+
+    Writes training_size.csv, changing_distortion.csv, real_data.csv,
+    changing_environment.csv, closed_loop.csv, report.md and figures/*.png.
+    """
+    from driftlab.experiments.simulation import reproduce_simulation
+
+    with _progress(quiet) as stage:
+        reproduce_simulation(out_dir, reps=reps, seed=seed, figures=not no_figures, on_stage=stage)
+    if not quiet:
+        click.echo(f"wrote {out_dir}/report.md, 5 CSV files" + ("" if no_figures else " and figures/"))
+
+
+# -------------------------------------------------------------------------------- noise
+@cli.group()
+def noise() -> None:
+    """Disturbance models and the thesis's published presets."""
+
+
+@noise.command("list")
+def noise_list() -> None:
+    """List the presets (thesis Table 4.3 and the real-data files of §5.2.3)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from driftlab.noise import PRESETS
+
+    table = Table(title="Noise presets (cm). All are Gaussian reconstructions from published moments.")
+    for col in ("name", "mean (x, y)", "std (x, y)", "what it is"):
+        table.add_column(col)
+    for p in PRESETS.values():
+        table.add_row(p.name, f"({p.mean_cm[0]:g}, {p.mean_cm[1]:g})", f"({p.std_cm[0]:g}, {p.std_cm[1]:g})",
+                      p.description)
+    console = Console()
+    (console if console.is_terminal else Console(width=150)).print(table)
+    click.echo("Also: normal:MU,SIGMA, normal:MUX,MUY:SX,SY, or a CSV file of recorded errors with x,y columns (cm).")
+
+
+# ----------------------------------------------------------------------------- simulate
+@cli.command()
+@click.option("--noise", "noise_specs", multiple=True, required=True, metavar="SPEC",
+              help="Preset, normal:MU,SIGMA, normal:MUX,MUY:SX,SY or errors.csv; repeat for a schedule.")
+@click.option("--change-every", type=int, default=None, help="Steps per noise segment when --noise is repeated.")
+@click.option("--learner", default="atc", show_default=True, help="default, atc, aia or iam.")
+@click.option("--alpha", type=float, default=None, help="Step size of aia/iam (default 0.5 / 0.1).")
+@click.option("--training-size", type=int, default=None, help="ATC memory size |M| (default 30).")
+@click.option("--periodic", is_flag=True, help="ATC recomputes every |M| errors (thesis §5.2.4).")
+@click.option("--steps", type=int, default=30, show_default=True, help="Iterations per run.")
+@click.option("--reps", type=int, default=100, show_default=True, help="Repetitions.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--loop", type=click.Choice(["open", "closed"]), default="open", show_default=True,
+              help="open: the thesis's Algorithm 1; closed: correction added to the command.")
+@click.option("--feed", type=click.Choice(["raw", "residual"]), default="raw", show_default=True,
+              help="Closed loop: learn from the reconstructed raw error or the residual.")
+@click.option("--out", "out_csv", type=click.Path(path_type=Path), default=None,
+              help="Write each repetition's final correction to this CSV (rep, muc_x, muc_y).")
+def simulate(noise_specs: tuple[str, ...], change_every: int | None, learner: str, alpha: float | None,
+             training_size: int | None, periodic: bool, steps: int, reps: int, seed: int, loop: str,
+             feed: str, out_csv: Path | None) -> None:
+    """Run one learner in the point-mass simulation and summarise its final correction."""
+    import numpy as np
+
+    from driftlab.learners import make_learner
+    from driftlab.noise import Schedule, parse_noise
+    from driftlab.output import write_text_atomic
+    from driftlab.sim import simulate as run
+    from driftlab.stats import summarize_corrections
+    from driftlab.tables import Table
+    from driftlab.validate import check_int
+
+    models = [parse_noise(s) for s in noise_specs]
+    if len(models) > 1 or change_every is not None:
+        model = Schedule(models, check_int("--change-every", change_every if change_every is not None else steps, 1))
+    else:
+        model = models[0]
+    params = {k: v for k, v in (("alpha", alpha), ("training_size", training_size)) if v is not None}
+    if periodic:
+        params["periodic"] = True
+    learn = make_learner(learner, **params)
+    result = run(learn, model, n_steps=steps, n_reps=reps, rng=np.random.default_rng(seed), loop=loop, feed=feed)
+    final = result.final_correction_cm
+    mu = model.mean_at(np.array(steps - 1))
+    s = summarize_corrections(final, mu, rep_axis=0)
+    if out_csv is not None:
+        table = Table(["rep", "muc_x", "muc_y"], [(i, *row) for i, row in enumerate(final.tolist())])
+        write_text_atomic(out_csv, table.to_csv())
+    click.echo(f"{learn!r} on {model.label}, {steps} steps x {reps} repetitions, {loop} loop"
+               + (f" ({feed}-fed)" if loop == "closed" else ""))
+    click.echo(f"  noise mean at the last step  mu = ({mu[0]:.3f}, {mu[1]:.3f}) cm; ideal correction -mu")
+    for label, v in (("muc", s.muc), ("sigma_c", s.sc), ("median", s.median), ("AE", s.ae), ("|muc + mu|", s.error)):
+        click.echo(f"  {label:<12} ({v[0]:.3f}, {v[1]:.3f})")
+
+
+@cli.command("learners")
+def learners_cmd() -> None:
+    """List the registered learners and their default parameters."""
+    from driftlab.learners import LEARNERS
+
+    for name, cls in LEARNERS.items():
+        click.echo(f"{name:<8} {cls()!r}  — {(cls.__doc__ or '').strip().splitlines()[0]}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the CLI, turning user errors into one line and status 2."""
+    try:
+        cli.main(args=argv, prog_name="driftlab", standalone_mode=False)
+    except DriftlabError as exc:
+        click.echo(f"driftlab: error: {exc}", err=True)
+        return 2
+    except click.ClickException as exc:
+        click.echo(f"driftlab: error: {exc.format_message()}", err=True)
+        return 2
+    except click.exceptions.Abort:
+        click.echo("driftlab: interrupted", err=True)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The thesis's experiments, composed from learners, noise models and plants."""

@@ -1,0 +1,1 @@
+"""Readable outputs: Markdown reports and PNG figures (matplotlib is imported only here)."""
