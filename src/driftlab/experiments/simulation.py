@@ -87,8 +87,8 @@ class SimulationStudy:
     distortion_runs: dict[str, PointMassRun] = field(default_factory=dict)
     real_finals: dict[str, np.ndarray] = field(default_factory=dict)
     environment_runs: dict[str, PointMassRun] = field(default_factory=dict)
-    #: (label, feed, drift index) → mean correction over repetitions, ``(n_steps, 2)``.
-    closed_loop_traces: dict[tuple[str, str, int], np.ndarray] = field(default_factory=dict)
+    #: (label, feed) → the closed-loop run, batch ``(n_drifts, reps)``.
+    closed_loop_runs: dict[tuple[str, str], PointMassRun] = field(default_factory=dict)
 
     def tables(self) -> dict[str, Table]:
         """The tables by their CSV file stem."""
@@ -103,9 +103,10 @@ class SimulationStudy:
 
 def _disturbances(models: list[NoiseModel], n_steps: int, reps: int, seed: int, experiment: int) -> np.ndarray:
     """``(n_steps, len(models), reps, 2)``, each model from its own seeded generator."""
-    draws = [m.sample_steps(np.random.default_rng([seed, experiment, k]), n_steps, (reps,))
-             for k, m in enumerate(models)]
-    return np.stack(draws, axis=1)
+    out = np.empty((n_steps, len(models), reps, 2))
+    for k, model in enumerate(models):
+        out[:, k] = model.sample_steps(np.random.default_rng([seed, experiment, k]), n_steps, (reps,))
+    return out
 
 
 def _summary_columns(final: np.ndarray, mu: np.ndarray) -> list[dict[str, float]]:
@@ -202,7 +203,7 @@ def run_changing_environment(reps: int, seed: int) -> tuple[Table, dict[str, Poi
     return table, runs
 
 
-def run_closed_loop(reps: int, seed: int) -> tuple[Table, dict[tuple[str, str, int], np.ndarray]]:
+def run_closed_loop(reps: int, seed: int) -> tuple[Table, dict[tuple[str, str], PointMassRun]]:
     """driftlab's ablation (thesis.md errata 5): the correction in the command, learners fed
     the reconstructed raw error or the residual, ``CLOSED_LOOP_STEPS`` steps.
 
@@ -212,18 +213,16 @@ def run_closed_loop(reps: int, seed: int) -> tuple[Table, dict[tuple[str, str, i
     drifts = closed_loop_drifts()
     eps = _disturbances(list(drifts), CLOSED_LOOP_STEPS, reps, seed, _EXP_CLOSED)
     table = Table(["learner", "feed", "drift_x", "drift_y", "final_x", "final_y", "ratio_x", "ratio_y"])
-    traces = {}
+    runs = {}
     for label, name, params in CLOSED_LOOP_LEARNERS:
         for feed in ("raw", "residual"):
-            run = run_point_mass(make_learner(name, **params), eps, loop="closed", feed=feed)
-            mean_trace = run.corrections_cm.mean(axis=2)  # (n_steps, n_drifts, 2)
+            run = runs[(label, feed)] = run_point_mass(make_learner(name, **params), eps, loop="closed", feed=feed)
             for k, drift in enumerate(drifts):
-                traces[(label, feed, k)] = mean_trace[:, k]
-                mu, final = drift.mean_cm, mean_trace[-1, k]
+                mu, final = drift.mean_cm, run.final_correction_cm[k].mean(axis=0)
                 ratio = final / -mu
                 table.add(learner=label, feed=feed, drift_x=mu[0], drift_y=mu[1],
                           final_x=final[0], final_y=final[1], ratio_x=ratio[0], ratio_y=ratio[1])
-    return table, traces
+    return table, runs
 
 
 def run_simulation_study(reps: int = 100, seed: int = 0,
@@ -246,10 +245,10 @@ def run_simulation_study(reps: int = 100, seed: int = 0,
     stage("changing environment (§5.2.4)")
     environment, environment_runs = run_changing_environment(reps, seed)
     stage("closed-loop ablation")
-    closed, closed_traces = run_closed_loop(reps, seed)
+    closed, closed_runs = run_closed_loop(reps, seed)
     return SimulationStudy(reps, seed, training, distortion, real, environment, closed,
                            training_finals, distortion_runs, real_finals, environment_runs,
-                           closed_traces)
+                           closed_runs)
 
 
 def reproduce_simulation(out_dir: str | Path, *, reps: int = 100, seed: int = 0, figures: bool = True,

@@ -41,13 +41,13 @@ class ATC(Learner):
         if not isinstance(periodic, (bool, np.bool_)):
             raise DriftlabError(f"periodic must be true or false, got {periodic!r}")
         self.periodic = bool(periodic)
-        self._memory: np.ndarray | None = None
+        self._memory: np.ndarray | None = None  # time-major ring: (T,) + batch_shape + (2,)
 
     def params(self) -> dict[str, Any]:
         return {"training_size": self.training_size, "periodic": self.periodic}
 
     def _allocate(self, batch_shape: tuple[int, ...]) -> None:
-        self._memory = np.zeros(batch_shape + (self.training_size, 2))
+        self._memory = np.zeros((self.training_size,) + batch_shape + (2,))
 
     def _update(self, errors: np.ndarray, mask: np.ndarray | None) -> None:
         size = self.training_size
@@ -60,17 +60,49 @@ class ATC(Learner):
             return
         slot = count % size
         if storing.all() and (count.size == 0 or (count == count.flat[0]).all()):
-            self._memory[..., slot.flat[0], :] = errors  # lock-step fast path
+            self._memory[slot.flat[0]] = errors  # lock-step fast path
         else:
-            index = slot[..., None, None]
-            old = np.take_along_axis(self._memory, index, axis=-2)
-            new = np.where(storing[..., None, None], errors[..., None, :], old)
-            np.put_along_axis(self._memory, index, new, axis=-2)
+            index = slot[None, ..., None]
+            old = np.take_along_axis(self._memory, index, axis=0)
+            new = np.where(storing[None, ..., None], errors[None], old)
+            np.put_along_axis(self._memory, index, new, axis=0)
         recompute = storing & ((count + 1) % size == 0)
         if recompute.all():
-            self._correction[...] = self._memory.mean(axis=-2)
+            self._correction[...] = self._memory.mean(axis=0)
         elif recompute.any():
-            self._correction[recompute] = self._memory[recompute].mean(axis=-2)
+            self._correction[recompute] = self._memory[:, recompute].mean(axis=0)
+
+    def _update_sequence(self, errors: np.ndarray, feedback: float) -> np.ndarray | None:
+        """Block by block: ``μ_c`` only changes when a block of ``T`` errors is complete."""
+        count = self._count
+        if count.size and not (count == count.flat[0]).all():
+            return None  # streams out of step: one update per step
+        start = int(count.flat[0]) if count.size else 0
+        size, n = self.training_size, len(errors)
+        out = np.empty_like(errors)
+        c = self._correction.copy()
+        j = 0
+        while j < n:
+            if not (self.periodic or start + j < size):
+                out[j:] = c  # trained for good
+                break
+            stop = j + size - (start + j) % size  # one past the step that completes the block
+            end = min(stop, n)
+            block = errors[j:end] + feedback * c if feedback else errors[j:end]  # what is stored
+            out[j:end] = c
+            if end == stop:
+                if len(block) < size:  # the block began before this call: earlier errors are in memory
+                    overwritten = self._memory[(start + np.arange(j, end)) % size].sum(axis=0)
+                    c = self._memory.mean(axis=0) + (block.sum(axis=0) - overwritten) / size
+                else:
+                    c = block.mean(axis=0)
+                out[stop - 1] = c
+            if end > n - size:  # among the last T errors: keep them as state
+                keep = max(j, n - size)
+                self._memory[(start + np.arange(keep, end)) % size] = block[keep - j:]
+            j = end
+        self._correction[...] = c
+        return out
 
     def _extra_state(self) -> dict[str, np.ndarray]:
         assert self._memory is not None

@@ -111,6 +111,48 @@ class Learner(ABC):
             self._count += mask
         return self.correction
 
+    def update_sequence(self, errors: np.ndarray, feedback: float = 0.0) -> np.ndarray:
+        """Feed a whole run of errors, one per step and stream; return the correction after each.
+
+        Equivalent to calling :meth:`update` once per step (every stream takes every error),
+        but learners with a closed form (a linear filter, block means) do it without a
+        Python loop over steps — this is what makes long Monte Carlo runs fast.
+
+        Args:
+            errors: ``x_t`` for each step, shape ``(n_steps,) + batch_shape + (2,)``.
+            feedback: the learner is fed ``x_t + feedback · μ_c(t−1)``, where ``μ_c(t−1)``
+                is its own correction before step ``t``.  ``0`` feeds ``x_t`` as given;
+                ``−1`` models a closed loop that feeds the *residual* error, which depends
+                on the correction applied (thesis.md errata 5).
+
+        Returns:
+            The corrections after each step, shape ``(n_steps,) + batch_shape + (2,)``.
+        """
+        x = np.asarray(errors, dtype=float)
+        if x.ndim < 2 or x.shape[-1] != 2:
+            raise DriftlabError(f"errors must have shape (n_steps, ..., 2), got {x.shape}")
+        if self._correction is None:
+            self.reset(x.shape[1:-1])
+        elif x.shape[1:-1] != self.batch_shape:
+            raise DriftlabError(
+                f"errors have batch shape {x.shape[1:-1]}, but the learner holds {self.batch_shape}"
+            )
+        out = self._update_sequence(x, float(feedback))
+        if out is not None:
+            self._count += len(x)
+            return out
+        out = np.empty_like(x)
+        for t in range(len(x)):
+            self._update(x[t] + feedback * self._correction, None)
+            self._count += 1
+            out[t] = self._correction
+        return out
+
+    def _update_sequence(self, errors: np.ndarray, feedback: float) -> np.ndarray | None:
+        """A closed form of :meth:`update_sequence` (``_count`` is updated by the caller),
+        or ``None`` to fall back to one :meth:`_update` per step."""
+        return None
+
     @abstractmethod
     def _allocate(self, batch_shape: tuple[int, ...]) -> None:
         """Allocate learner-specific state (``_correction`` and ``_count`` exist already)."""

@@ -26,3 +26,6 @@ class Default(Learner):
 
     def _update(self, errors: np.ndarray, mask: np.ndarray | None) -> None:
         pass
+
+    def _update_sequence(self, errors: np.ndarray, feedback: float) -> np.ndarray:
+        return np.zeros_like(errors)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
+from scipy.signal import lfilter
 
 from driftlab.learners.base import Learner
 from driftlab.validate import check_fraction
@@ -46,6 +47,14 @@ class IncrementalAverage(Learner):
         if mask is not None:
             step *= mask[..., None]
         self._correction += step
+
+    def _update_sequence(self, errors: np.ndarray, feedback: float) -> np.ndarray:
+        """``μ_c(t) = a μ_c(t−1) + α x_t`` with ``a = 1 − α + α·feedback``: one linear filter."""
+        a = 1.0 - self.alpha + self.alpha * feedback
+        out = lfilter([self.alpha], [1.0, -a], errors, axis=0, zi=a * self._correction[None])[0]
+        if len(out):
+            self._correction[...] = out[-1]
+        return out
 
 
 class AIA(IncrementalAverage):

@@ -51,7 +51,10 @@ class Gaussian(NoiseModel):
         return self._std.copy()
 
     def sample(self, rng: np.random.Generator, shape: int | tuple[int, ...] = ()) -> np.ndarray:
-        return rng.normal(self._mean, self._std, size=as_shape(shape) + (2,))
+        draws = rng.standard_normal(as_shape(shape) + (2,))
+        draws *= self._std
+        draws += self._mean
+        return draws
 
     def pdf(self, values_cm: np.ndarray, axis: int) -> np.ndarray:
         return stats.norm.pdf(values_cm, self._mean[axis], self._std[axis])

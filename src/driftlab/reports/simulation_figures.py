@@ -171,7 +171,7 @@ def _closed_loop(plt, study: SimulationStudy, folder: Path) -> str:
     fig, axes = plt.subplots(1, len(CLOSED_LOOP_LEARNERS), figsize=(14, 3.2), sharey=True)
     for ax, (label, _, _) in zip(axes, CLOSED_LOOP_LEARNERS):
         for feed, style in (("raw", "-"), ("residual", "--")):
-            ratio = study.closed_loop_traces[(label, feed, k)] / -mu
+            ratio = study.closed_loop_runs[(label, feed)].corrections_cm[:, k].mean(axis=1) / -mu
             for a, axis in enumerate(AXES):
                 ax.plot(ratio[:, a], style, color=("tab:blue", "tab:orange")[a], lw=1.2,
                         label=f"{feed}, {axis}")

@@ -46,24 +46,54 @@ STEP_CM = (50.0, 0.0)  # s_ref, thesis §5.1
 
 @dataclass(frozen=True)
 class PointMassRun:
-    """The trace of a point-mass run; every array is ``(n_steps,) + batch_shape + (2,)`` in cm.
+    """A point-mass run; every array is ``(n_steps,) + batch_shape + (2,)`` in cm.
+
+    Only the disturbance and the learner's corrections are stored; the rest of the trace
+    follows from them (see the module docstring) and is computed when asked for.
 
     Attributes:
-        targets_cm: ``p_target`` aimed for at each step.
-        positions_cm: ``p`` at the end of each step (after the correction in open loop).
-        errors_cm: the error fed to the learner at each step.
+        disturbance_cm: ``ε`` at each step.
         corrections_cm: ``μ_c`` after each step's update.
+        loop, feed: how the correction was applied and what the learner was fed.
+        step_cm: ``s_ref``.
     """
 
-    targets_cm: np.ndarray
-    positions_cm: np.ndarray
-    errors_cm: np.ndarray
+    disturbance_cm: np.ndarray
     corrections_cm: np.ndarray
+    loop: str = "open"
+    feed: str = "raw"
+    step_cm: tuple[float, float] = STEP_CM
 
     @property
     def final_correction_cm(self) -> np.ndarray:
         """``μ_c`` at the end of the run, ``batch_shape + (2,)``."""
         return self.corrections_cm[-1]
+
+    @property
+    def applied_cm(self) -> np.ndarray:
+        """The correction in the command at each step (closed loop), else zeros."""
+        if self.loop == "open":
+            return np.zeros_like(self.corrections_cm)
+        return np.concatenate([np.zeros_like(self.corrections_cm[:1]), self.corrections_cm[:-1]])
+
+    @property
+    def targets_cm(self) -> np.ndarray:
+        """``p_target`` aimed for at each step: ``t · s_ref``."""
+        eps = self.disturbance_cm
+        steps = np.arange(eps.shape[0]).reshape((-1,) + (1,) * (eps.ndim - 1))
+        return np.broadcast_to(steps * np.asarray(self.step_cm, dtype=float), eps.shape).copy()
+
+    @property
+    def positions_cm(self) -> np.ndarray:
+        """``p`` at the end of each step: ``p_real + μ_c`` (open) or ``p_real`` (closed)."""
+        p_real = self.targets_cm + self.applied_cm + self.disturbance_cm
+        return p_real + self.corrections_cm if self.loop == "open" else p_real
+
+    @property
+    def errors_cm(self) -> np.ndarray:
+        """The error fed to the learner: ``−ε``, or the residual ``−ε − μ_c(applied)``."""
+        residual = self.loop == "closed" and self.feed == "residual"
+        return -self.disturbance_cm - self.applied_cm if residual else -self.disturbance_cm
 
 
 def run_point_mass(
@@ -90,24 +120,12 @@ def run_point_mass(
         raise DriftlabError(f"unknown loop {loop!r}; expected one of {', '.join(LOOPS)}")
     if feed not in FEEDS:
         raise DriftlabError(f"unknown feed {feed!r}; expected one of {', '.join(FEEDS)}")
-    n_steps, batch = eps.shape[0], eps.shape[1:-1]
-    learner.reset(batch)
-    s_ref = np.asarray(step_cm, dtype=float)
-    targets, positions, errors, corrections = (np.empty_like(eps) for _ in range(4))
-    p = np.zeros(batch + (2,))
-    target = np.zeros(batch + (2,))
-    closed, raw = loop == "closed", feed == "raw"
-    for t in range(n_steps):
-        applied = learner.correction if closed else 0.0
-        p_real = target + applied + eps[t]  # = p + s + ε with s = target − p (+ μ_c)
-        e = target - p_real
-        if closed and raw:
-            e = e + applied
-        c = learner.update(e)
-        p = p_real if closed else p_real + c
-        targets[t], positions[t], errors[t], corrections[t] = target, p, e, c
-        target = target + s_ref
-    return PointMassRun(targets, positions, errors, corrections)
+    # The fed error never depends on the correction except through the residual feed,
+    # whose dependence is linear (feedback −1), so the learner takes the whole run at once.
+    residual = loop == "closed" and feed == "residual"
+    learner.reset(eps.shape[1:-1])
+    corrections = learner.update_sequence(-eps, feedback=-1.0 if residual else 0.0)
+    return PointMassRun(eps, corrections, loop, feed, tuple(step_cm))
 
 
 def simulate(
