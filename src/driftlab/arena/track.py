@@ -41,7 +41,7 @@ class Track:
         if backwards.size:
             k = backwards[0]
             raise DriftlabError(
-                f"time_s[{k + 1}] = {time[k + 1]!r} after time_s[{k}] = {time[k]!r}: "
+                f"time_s[{k + 1}] = {time[k + 1]} after time_s[{k}] = {time[k]}: "
                 "expected strictly increasing times"
             )
         time.flags.writeable = False

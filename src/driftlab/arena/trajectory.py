@@ -11,7 +11,7 @@ passes that straight twice, once each way (two samples per cycle).  The thesis d
 publish its control points.
 
 Design decision (ours).  A stadium would pass the straight only once per cycle, so the loop
-is a chain of three loops, symmetric about x = 700, that runs the m1–m2 straight in both
+is a chain of three loops, mirror-symmetric about x = 700, that runs the m1–m2 straight in both
 directions: m1 → m2 eastwards, a loop right of m2 back into m2, m2 → m1 westwards, a loop
 left of m1 back into m1.  The 8 control points, in driving order, are therefore
 
@@ -29,18 +29,19 @@ left of m1 back into m1.  The 8 control points, in driving order, are therefore
     ======  ============  ===============================
 
 so m1 and m2 are each visited twice per cycle and the path crosses itself there.  The
-spline (periodic cubic, parametrised by chord length, ``scipy.interpolate.CubicSpline``
-with ``bc_type='periodic'``) spans x ≈ 86–1314 px and y ≈ 443–957 px, about 3.7 m per
-cycle.  Its two strands between m1 and m2 bow about 67 px off y = 700, one on each side:
-they are drawn, never driven, because no target lies on them.
+spline (periodic cubic, parametrised by chord length: ``scipy.interpolate.CubicSpline``
+with ``bc_type="periodic"``) spans x ≈ 86–1314 px and y ≈ 443–957 px, about 3700 px
+(9.2 m) per cycle, and is symmetric under a half turn about (700, 700).  Its two strands
+between m1 and m2 bow about 67 px off y = 700, one on each side: they are drawn, never
+driven, because no target lies on them.
 
-Sampling.  The loop is cut at every visit of m1 or m2 into arcs, and the 50 samples are
-shared among the arcs in proportion to their length (largest remainders, at least one
-each), evenly spaced in arc length within each arc and starting on its first point.  So m1
-and m2 are samples themselves (the targets nearest them are exactly m1 and m2) and the
-spacing is close to uniform, about 74 px for the default loop, wider than the largest
-target radius r = 50 px of Table 6.1.  An arc that runs straight from m1 to m2 (or back),
-with no control point between, is the straight: its interior samples are not targets.
+Sampling.  The loop is cut into arcs at every visit of m1 or m2.  Each arc gets one sample
+on its first point, and the remaining samples are shared among the arcs in proportion to
+their length (largest-remainder rounding); within an arc the samples are evenly spaced in
+arc length.  So m1 and m2 are samples themselves (the targets nearest them are exactly m1
+and m2), and the default loop's spacing is 70–75 px, wider than the largest target radius
+r = 50 px of Table 6.1.  An arc that runs from m1 to m2 (or back) with no control point
+between is the straight: its interior samples are not targets.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import CubicSpline
 
 from driftlab.errors import DriftlabError
+from driftlab.validate import check_int
 
 M1_PX = (500.0, 700.0)
 """Measurement point m1, px (thesis §6.2)."""
@@ -85,9 +87,27 @@ def _as_points(value: npt.ArrayLike, name: str, min_rows: int) -> np.ndarray:
     return points
 
 
+def _as_point(value: npt.ArrayLike, name: str) -> np.ndarray:
+    """``value`` as a read-only finite float array (2,)."""
+    point = np.array(value, dtype=float)
+    if point.shape != (2,) or not np.all(np.isfinite(point)):
+        raise DriftlabError(f"{name} = {point.tolist()}: expected one finite (x, y) point")
+    point.flags.writeable = False
+    return point
+
+
 def _is_point(points: np.ndarray, point: np.ndarray) -> np.ndarray:
     """(K,) mask of the rows of ``points`` (K, 2) equal to ``point`` (2,)."""
     return np.all(points == point, axis=1)
+
+
+def _require_among(points: np.ndarray, what: str, name: str, point: np.ndarray) -> None:
+    """Raise unless ``point`` (2,) is a row of ``points`` (K, 2), called ``what``."""
+    if not np.any(_is_point(points, point)):
+        raise DriftlabError(
+            f"{name} = {point.tolist()} is not among the {what}: expected the spline and "
+            "the targets to pass through both measurement points"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,19 +137,12 @@ class Trajectory:
         for name, min_rows in (("control_points_px", 2), ("points_px", 2), ("targets_px", 2)):
             object.__setattr__(self, name, _as_points(getattr(self, name), name, min_rows))
         for name in ("m1_px", "m2_px"):
-            point = np.array(getattr(self, name), dtype=float)
-            if point.shape != (2,) or not np.all(np.isfinite(point)):
-                raise DriftlabError(f"{name} = {point.tolist()}: expected one finite (x, y) point")
-            point.flags.writeable = False
-            object.__setattr__(self, name, point)
+            object.__setattr__(self, name, _as_point(getattr(self, name), name))
+            _require_among(self.targets_px, "targets", name, getattr(self, name))
         if np.array_equal(self.m1_px, self.m2_px):
-            raise DriftlabError(f"m1_px = m2_px = {self.m1_px.tolist()}: expected two distinct points")
-        for name in ("m1_px", "m2_px"):
-            if not np.any(_is_point(self.targets_px, getattr(self, name))):
-                raise DriftlabError(
-                    f"{name} = {getattr(self, name).tolist()} is not among the targets: "
-                    "expected the measurement points to be targets themselves"
-                )
+            raise DriftlabError(
+                f"m1_px = m2_px = {self.m1_px.tolist()}: expected two distinct points"
+            )
 
     @property
     def reference_distance_px(self) -> float:
@@ -151,7 +164,9 @@ class Trajectory:
         module docstring (thesis §6.2).
         """
         control = _as_points(control_points_px, "control_points_px", 3)
-        m1, m2 = (np.asarray(m, dtype=float) for m in (m1_px, m2_px))
+        m1, m2 = _as_point(m1_px, "m1_px"), _as_point(m2_px, "m2_px")
+        _require_among(control, "control points", "m1_px", m1)
+        _require_among(control, "control points", "m2_px", m2)
         closed = np.vstack([control, control[:1]])
         chord_px = np.linalg.norm(np.diff(closed, axis=0), axis=1)
         if np.any(chord_px == 0):
@@ -160,19 +175,9 @@ class Trajectory:
                 f"control points {k} and {(k + 1) % len(control)} are both "
                 f"{control[k].tolist()}: expected consecutive control points to differ"
             )
-        is_m = _is_point(control, m1) | _is_point(control, m2)
-        for name, m in (("m1_px", m1), ("m2_px", m2)):
-            if not np.any(_is_point(control, m)):
-                raise DriftlabError(
-                    f"{name} = {m.tolist()} is not a control point: expected the spline to "
-                    "pass through both measurement points"
-                )
-        cuts = np.flatnonzero(is_m)  # control points where the loop is cut into arcs
-        if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < len(cuts):
-            raise DriftlabError(
-                f"n_points = {n_points!r}: expected a whole number >= {len(cuts)}, one sample "
-                "per arc between measurement-point visits"
-            )
+        # The loop is cut into arcs at every visit of m1 or m2.
+        cuts = np.flatnonzero(_is_point(control, m1) | _is_point(control, m2))
+        n_points = check_int("n_points (one sample per arc at least)", n_points, len(cuts))
 
         knot = np.concatenate([[0.0], np.cumsum(chord_px)])
         spline = CubicSpline(knot, closed, bc_type="periodic", axis=0)
@@ -187,7 +192,8 @@ class Trajectory:
         arc_of_sample = np.repeat(np.arange(len(cuts)), per_arc)
         rank_in_arc = np.arange(n_points) - np.repeat(np.cumsum(per_arc) - per_arc, per_arc)
         fraction = rank_in_arc / per_arc[arc_of_sample]
-        arc_sample = (arc_at_cut[arc_of_sample] + fraction * arc_length[arc_of_sample]) % loop_length
+        arc_sample = arc_at_cut[arc_of_sample] + fraction * arc_length[arc_of_sample]
+        arc_sample %= loop_length
         points = spline(np.interp(arc_sample, arc_dense, dense))
         # A cut's own sample is m1 or m2 exactly, not the spline's rounding of it.
         points[rank_in_arc == 0] = control[cuts]

@@ -37,6 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from driftlab.errors import DriftlabError
+from driftlab.validate import check_int
 
 PX_PER_CM = 4.0
 """Image scale of the thesis's arena: 1600 px over 400 cm (thesis §6.1.1)."""
@@ -44,12 +45,12 @@ PX_PER_CM = 4.0
 
 def _require_positive(name: str, value: float) -> None:
     if not (math.isfinite(value) and value > 0):
-        raise DriftlabError(f"{name} = {value!r}: expected a finite number > 0")
+        raise DriftlabError(f"{name} = {value}: expected a finite number > 0")
 
 
 def _require_probability(name: str, value: float) -> None:
     if not 0.0 <= value <= 1.0:
-        raise DriftlabError(f"{name} = {value!r}: expected a probability in [0, 1]")
+        raise DriftlabError(f"{name} = {value}: expected a probability in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -82,13 +83,13 @@ class CameraModel:
 
     def __post_init__(self) -> None:
         for name in ("width_px", "height_px"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
-                raise DriftlabError(f"{name} = {value!r}: expected a whole number of pixels > 0")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
         _require_positive("px_per_cm", self.px_per_cm)
         _require_positive("frame_rate_hz", self.frame_rate_hz)
         if not (math.isfinite(self.noise_std_px) and self.noise_std_px >= 0):
-            raise DriftlabError(f"noise_std_px = {self.noise_std_px!r}: expected a finite number >= 0")
+            raise DriftlabError(
+                f"noise_std_px = {self.noise_std_px}: expected a finite number >= 0"
+            )
         _require_probability("reflection_probability", self.reflection_probability)
         _require_probability("drop_probability", self.drop_probability)
         if self.reflection_spots_px is not None:
@@ -99,7 +100,7 @@ class CameraModel:
                 )
             if not np.all(self._in_image(spots)):
                 raise DriftlabError(
-                    f"reflection_spots_px = {self.reflection_spots_px!r}: expected every spot "
+                    f"reflection_spots_px = {spots.tolist()}: expected every spot "
                     f"inside the {self.width_px} × {self.height_px} px image"
                 )
             object.__setattr__(self, "reflection_spots_px", tuple(map(tuple, spots.tolist())))
@@ -139,7 +140,9 @@ class CameraModel:
         """
         true_cm = np.asarray(positions_cm, dtype=float)
         if true_cm.ndim < 1 or true_cm.shape[-1] != 2:
-            raise DriftlabError(f"positions_cm has shape {true_cm.shape}: expected (N, 2) or (..., 2)")
+            raise DriftlabError(
+                f"positions_cm has shape {true_cm.shape}: expected (N, 2) or (..., 2)"
+            )
         if not np.all(np.isfinite(true_cm)):
             raise DriftlabError("positions_cm contains NaN or infinity: expected finite positions")
         true_px = self.cm_to_px(true_cm)

@@ -1,0 +1,29 @@
+"""The arena experiment (thesis §6.2): trajectory, passes between m1 and m2, measures."""
+
+from driftlab.arena.metrics import PassMetrics, pass_metrics
+from driftlab.arena.outliers import SPHERO_TOP_SPEED_PX_S, OutlierFilter
+from driftlab.arena.passes import DIRECTIONS, Passes, detect_passes
+from driftlab.arena.track import Track
+from driftlab.arena.trajectory import (
+    DEFAULT_CONTROL_POINTS_PX,
+    M1_PX,
+    M2_PX,
+    Trajectory,
+    default_trajectory,
+)
+
+__all__ = [
+    "DEFAULT_CONTROL_POINTS_PX",
+    "DIRECTIONS",
+    "M1_PX",
+    "M2_PX",
+    "SPHERO_TOP_SPEED_PX_S",
+    "OutlierFilter",
+    "PassMetrics",
+    "Passes",
+    "Track",
+    "Trajectory",
+    "default_trajectory",
+    "detect_passes",
+    "pass_metrics",
+]
