@@ -11,7 +11,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from driftlab.errors import DriftlabError
 from driftlab.noise.base import NoiseModel, as_shape
@@ -92,6 +91,8 @@ class Empirical(NoiseModel):
 
     def pdf(self, values_cm: np.ndarray, axis: int) -> np.ndarray:
         """Gaussian kernel density estimate of the recorded errors (thesis §3.3)."""
+        from scipy import stats
+
         return stats.gaussian_kde(self.samples_cm[:, axis])(values_cm)
 
     def __repr__(self) -> str:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import stats
 
 from driftlab.errors import DriftlabError
 from driftlab.noise.base import NoiseModel, as_shape
@@ -57,6 +56,8 @@ class Gaussian(NoiseModel):
         return draws
 
     def pdf(self, values_cm: np.ndarray, axis: int) -> np.ndarray:
+        from scipy import stats
+
         return stats.norm.pdf(values_cm, self._mean[axis], self._std[axis])
 
     def __repr__(self) -> str:
