@@ -1,0 +1,286 @@
+"""The waypoint controller of thesis §6.1, vectorised over robots — the same for simulated
+and real Spheros.
+
+Each robot, independently:
+
+1. **Calibrates** (§6.1.3): rolls at RCS heading 0 and ``calibration_speed`` for
+   ``calibration_time_s``, stops, waits ``settle_time_s``, and takes ``γ`` from the camera
+   (:mod:`driftlab.controller.heading`).  A roll that moved less than
+   ``min_calibration_px`` is repeated.
+2. **Drives** the trajectory's targets in order: the aim is the unit vector ``a`` from the
+   robot's position ``p`` to its target; a target counts as reached within ``radius_px``
+   (Table 6.1, r).  The **forward vector** is ``f = u·a + R(a)·μ_c`` (px): the learner's
+   correction ``μ_c`` (per ``u`` px travelled) is added to it (§6.1.1), expressed in the path
+   frame of ``a`` (``correction_frame="path"``, driftlab's default) or in the arena frame
+   (``"arena"``, the literal reading).  The command is the RCS heading of ``f``
+   (``β = θ − γ``) and the speed of Eq. 6.1 for the distance to the target, clamped to
+   ``max_speed``.
+3. **Samples an error** after every ``update_distance_px`` (u) travelled, and feeds it to the
+   learner (below).
+4. With ``periodic_calibration`` it calibrates again at the start of the trajectory once it
+   has taken ``recalibration_samples`` samples since the last calibration (§6.1.3: six).
+5. A robot whose track is lost for more than ``lost_timeout_s`` is commanded to stop until
+   it is seen again.
+
+**What one error sample is.**  Along the path the camera positions are taken in sub-steps of
+at least ``substep_px``.  For a sub-step from ``p_k`` to ``p_{k+1}`` (length ``ℓ``) during
+which the robot was aimed along ``a`` and commanded along ``c = f/|f|``:
+
+- residual (what the camera sees against the aim):     ``R(a)ᵀ(ℓ·a − (p_{k+1} − p_k))``
+- raw (against what was commanded, i.e. without the correction's effect):
+  ``R(a)ᵀ(ℓ·c − (p_{k+1} − p_k))``
+
+Both are summed over the sub-steps of one sample and scaled to ``u`` px of travel; ``x`` is
+along the aim, ``y`` to its right (``driftlab.geometry``).  Worked example: ``u = 50``, a
+robot aimed east (``a = (1, 0)``) with ``μ_c = (0, −5)`` is commanded along
+``c ∝ (50, −5)``; if it actually moves 50 px along ``(49.5, 7.0)``, the residual error is
+``(0.5, −7.0)`` (it went 7 px right of the aim) and the raw error is
+``(50·c − (49.5, 7.0)) ≈ (0.25, −12.0)`` (12 px right of where it was sent): the robot's
+own drift, which the correction of −5 px only partly cancelled.  The raw error equals
+``e_residual + μ_c(applied)`` of thesis.md errata 5 to first order, and is what the learner
+gets with ``feed="raw"`` (default); ``feed="residual"`` is the naive ablation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from driftlab.arena.trajectory import Trajectory
+from driftlab.controller.heading import command_heading_deg_cw, heading_offset_rad
+from driftlab.controller.speed import speed_law
+from driftlab.errors import DriftlabError
+from driftlab.geometry import from_path_frame, norm, to_path_frame, unit
+
+CALIBRATING, SETTLING, DRIVING = 0, 1, 2
+PHASES = ("calibrating", "settling", "driving")
+FEEDS = ("raw", "residual")
+FRAMES = ("path", "arena")
+SPEED_MAX = 255.0
+
+
+def _check(name: str, value: float, low: float, high: float = np.inf, low_open: bool = True) -> None:
+    ok = (value > low if low_open else value >= low) and value <= high
+    if not (isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value) and ok):
+        lo = f"> {low:g}" if low_open else f">= {low:g}"
+        hi = "" if high == np.inf else f" and <= {high:g}"
+        raise DriftlabError(f"{name} must be a number {lo}{hi}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Parameters of the controller (thesis Table 6.1 and §6.1.3–§6.1.4); validated.
+
+    Attributes:
+        update_distance_px: ``u``, px travelled between two error samples (thesis: 20 or 50).
+        radius_px: ``r``, a target counts as reached within this distance (20 or 50).
+        min_speed, max_speed: Eq. 6.1's ``minSpeed`` 10 and ``maxSpeed`` 60 (speed values 0–255).
+        dis_max_px: Eq. 6.1's ``disMax``, 200 px.
+        periodic_calibration: recalibrate at the trajectory's start every
+            ``recalibration_samples`` samples (§6.1.3: 6 = three cycles).
+        calibration_speed, calibration_time_s: the calibration roll (speed value, s).
+        settle_time_s: wait after the calibration roll before reading its end point.
+        min_calibration_px: a calibration roll shorter than this is repeated.
+        lost_timeout_s: stop a robot whose track has been lost for longer than this.
+        feed: ``"raw"`` (reconstructed uncorrected error) or ``"residual"`` (ablation).
+        correction_frame: ``"path"`` (along/right of the aim) or ``"arena"``.
+        substep_px: the error is accumulated over camera sub-steps at least this long
+            (limits the bias of camera noise on the measured path length).
+    """
+
+    update_distance_px: float = 50.0
+    radius_px: float = 50.0
+    min_speed: float = 10.0
+    max_speed: float = 60.0
+    dis_max_px: float = 200.0
+    periodic_calibration: bool = False
+    recalibration_samples: int = 6
+    calibration_speed: float = 40.0
+    calibration_time_s: float = 1.0
+    settle_time_s: float = 0.5
+    min_calibration_px: float = 10.0
+    lost_timeout_s: float = 0.6
+    feed: str = "raw"
+    correction_frame: str = "path"
+    substep_px: float = 8.0
+
+    def __post_init__(self) -> None:
+        _check("update_distance_px (u)", self.update_distance_px, 0)
+        _check("radius_px (r)", self.radius_px, 0)
+        _check("min_speed", self.min_speed, 0, SPEED_MAX, low_open=False)
+        _check("max_speed", self.max_speed, 0, SPEED_MAX)
+        if self.min_speed > self.max_speed:
+            raise DriftlabError(f"min_speed {self.min_speed!r} is above max_speed {self.max_speed!r}")
+        _check("dis_max_px", self.dis_max_px, self.max_speed)
+        _check("calibration_speed", self.calibration_speed, 0, SPEED_MAX)
+        for name in ("calibration_time_s", "min_calibration_px", "lost_timeout_s", "substep_px"):
+            _check(name, getattr(self, name), 0)
+        _check("settle_time_s", self.settle_time_s, 0, low_open=False)
+        if isinstance(self.recalibration_samples, bool) or not isinstance(self.recalibration_samples, int) \
+                or self.recalibration_samples < 1:
+            raise DriftlabError(f"recalibration_samples must be an integer >= 1, got {self.recalibration_samples!r}")
+        if self.feed not in FEEDS:
+            raise DriftlabError(f"feed must be one of {', '.join(FEEDS)}, got {self.feed!r}")
+        if self.correction_frame not in FRAMES:
+            raise DriftlabError(f"correction_frame must be one of {', '.join(FRAMES)}, got {self.correction_frame!r}")
+
+
+@dataclass(frozen=True)
+class ControlStep:
+    """What :meth:`Controller.update` decided for each of N robots at one frame.
+
+    Attributes:
+        heading_deg_cw: ``(N,)`` roll heading, RCS degrees clockwise.
+        speed: ``(N,)`` roll speed value (0 = stop).
+        sampled: ``(N,)`` True where an error sample was completed at this frame.
+        residual_error_px, raw_error_px: ``(N, 2)`` the completed samples (NaN elsewhere).
+        correction_px: ``(N, 2)`` the learner's correction after this frame.
+        lost: ``(N,)`` True where the robot is stopped because its track is lost.
+    """
+
+    heading_deg_cw: np.ndarray
+    speed: np.ndarray
+    sampled: np.ndarray
+    residual_error_px: np.ndarray
+    raw_error_px: np.ndarray
+    correction_px: np.ndarray
+    lost: np.ndarray
+
+
+class Controller:
+    """Calibration, speed law, waypoints, error sampling and correction for N robots.
+
+    Args:
+        params: the controller's parameters.
+        trajectory: the targets, driven in order, cyclically.
+        learner: a learner (or :class:`~driftlab.learners.bank.LearnerBank`) for the N robots;
+            one without state is reset, one with state (a saved model) is used as it is.
+        n_robots: N.
+    """
+
+    def __init__(self, params: ControllerParams, trajectory: Trajectory, learner, n_robots: int) -> None:
+        self.params = params
+        self.trajectory = trajectory
+        self.learner = learner
+        n = int(n_robots)
+        if learner.batch_shape is None:
+            learner.reset(n)
+        elif learner.batch_shape != (n,):
+            raise DriftlabError(f"the learner holds {learner.batch_shape} streams, not ({n},)")
+        self.n = n
+        self._targets = np.asarray(trajectory.targets_px, dtype=float)
+        self.phase = np.full(n, CALIBRATING)
+        self.target_index = np.zeros(n, dtype=int)
+        self.gamma_rad = np.zeros(n)
+        self.samples = np.zeros(n, dtype=int)
+        self.samples_since_calibration = np.zeros(n, dtype=int)
+        self.calibrations = np.zeros(n, dtype=int)
+        self._phase_start_s = np.full(n, np.nan)  # NaN: the phase has not begun
+        self._origin = np.zeros((n, 2))
+        self._position = np.full((n, 2), np.nan)
+        self._last_seen_s = np.full(n, -np.inf)
+        self._anchor = np.full((n, 2), np.nan)
+        self._aim = np.tile([1.0, 0.0], (n, 1))
+        self._command = np.tile([1.0, 0.0], (n, 1))
+        self._travelled = np.zeros(n)
+        self._acc_residual = np.zeros((n, 2))
+        self._acc_raw = np.zeros((n, 2))
+        self._path = params.correction_frame == "path"
+
+    @property
+    def targets_px(self) -> np.ndarray:
+        """``(N, 2)`` each robot's current target."""
+        return self._targets[self.target_index]
+
+    def update(self, time_s: float, positions_px: np.ndarray, valid: np.ndarray | None = None) -> ControlStep:
+        """Take one camera frame (``(N, 2)`` px, ``valid`` (N,) where detected) and decide."""
+        prm = self.params
+        pos = np.asarray(positions_px, dtype=float)
+        seen = np.isfinite(pos).all(axis=1) if valid is None else np.asarray(valid, bool) & np.isfinite(pos).all(axis=1)
+        self._position[seen] = pos[seen]
+        self._last_seen_s[seen] = time_s
+        lost = time_s - self._last_seen_s > prm.lost_timeout_s
+        p = self._position
+        nan2 = np.full((self.n, 2), np.nan)
+        residual, raw = nan2.copy(), nan2.copy()
+
+        # --- calibration: roll at RCS 0, settle, read γ ---------------------------------------
+        begin = (self.phase == CALIBRATING) & np.isnan(self._phase_start_s) & seen
+        self._origin[begin] = p[begin]
+        self._phase_start_s[begin] = time_s
+        rolled = (self.phase == CALIBRATING) & (time_s - self._phase_start_s >= prm.calibration_time_s)
+        self.phase[rolled] = SETTLING
+        self._phase_start_s[rolled] = time_s
+        settled = (self.phase == SETTLING) & (time_s - self._phase_start_s >= prm.settle_time_s) & seen
+        moved = norm(p - self._origin) >= prm.min_calibration_px
+        done = settled & moved
+        self.gamma_rad[done] = heading_offset_rad(self._origin[done], p[done])
+        self.calibrations += done
+        self.phase[done] = DRIVING
+        self.samples_since_calibration[done] = 0
+        self._start_sample(done, p)
+        retry = settled & ~moved
+        self.phase[retry] = CALIBRATING
+        self._phase_start_s[retry] = np.nan
+
+        # --- driving: targets, error sub-steps and samples ------------------------------------
+        driving = (self.phase == DRIVING) & seen & ~done
+        step = p - self._anchor
+        length = norm(step)
+        sub = driving & (length >= prm.substep_px)
+        if sub.any():
+            a, c, s, ell = self._aim[sub], self._command[sub], step[sub], length[sub, None]
+            if self._path:
+                self._acc_residual[sub] += to_path_frame(ell * a - s, a)
+                self._acc_raw[sub] += to_path_frame(ell * c - s, a)
+            else:
+                self._acc_residual[sub] += ell * a - s
+                self._acc_raw[sub] += ell * c - s
+            self._travelled[sub] += length[sub]
+            self._anchor[sub] = p[sub]
+        sampled = driving & (self._travelled >= prm.update_distance_px)
+        if sampled.any():
+            scale = prm.update_distance_px / self._travelled[sampled, None]
+            residual[sampled] = self._acc_residual[sampled] * scale
+            raw[sampled] = self._acc_raw[sampled] * scale
+            feed = raw if prm.feed == "raw" else residual
+            self.learner.update(np.where(sampled[:, None], feed, 0.0), mask=sampled)
+            self.samples += sampled
+            self.samples_since_calibration += sampled
+            self._travelled[sampled] = 0.0
+            self._acc_residual[sampled] = 0.0
+            self._acc_raw[sampled] = 0.0
+
+        reached = driving & (norm(self.targets_px - p) <= prm.radius_px)
+        self.target_index[reached] = (self.target_index[reached] + 1) % len(self._targets)
+        if prm.periodic_calibration:
+            again = reached & (self.target_index == 0) & (self.samples_since_calibration >= prm.recalibration_samples)
+            self.phase[again] = CALIBRATING
+            self._phase_start_s[again] = np.nan
+
+        # --- commands -------------------------------------------------------------------------
+        correction = self.learner.correction
+        to_target = self.targets_px - p
+        aim = unit(to_target)
+        mu = from_path_frame(correction, aim) if self._path else correction
+        forward = prm.update_distance_px * aim + mu
+        theta = np.arctan2(forward[:, 1], forward[:, 0])
+        heading = command_heading_deg_cw(theta, self.gamma_rad)
+        speed = np.minimum(speed_law(norm(to_target), prm.min_speed, prm.max_speed, prm.dis_max_px), prm.max_speed)
+        drive_now = self.phase == DRIVING
+        # The aim and command in force from now on, for the error of the next sub-step.
+        self._aim[drive_now] = aim[drive_now]
+        self._command[drive_now] = unit(forward)[drive_now]
+        calibrating = self.phase == CALIBRATING
+        heading = np.where(calibrating | (self.phase == SETTLING), 0.0, heading)  # keep RCS 0 while stopping
+        speed = np.where(calibrating & ~np.isnan(self._phase_start_s), prm.calibration_speed, speed)
+        speed = np.where((self.phase == SETTLING) | (calibrating & np.isnan(self._phase_start_s)), 0.0, speed)
+        speed = np.where(lost | ~np.isfinite(p).all(axis=1), 0.0, speed)
+        return ControlStep(heading, speed, sampled, residual, raw, correction, lost)
+
+    def _start_sample(self, mask: np.ndarray, p: np.ndarray) -> None:
+        self._anchor[mask] = p[mask]
+        self._travelled[mask] = 0.0
+        self._acc_residual[mask] = 0.0
+        self._acc_raw[mask] = 0.0
