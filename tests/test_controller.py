@@ -121,3 +121,19 @@ def test_periodic_calibration_every_six_samples_at_the_start():
     run(controller, model, 120.0)
     assert controller.calibrations[0] >= 2
     assert controller.samples[0] >= 6 * (controller.calibrations[0] - 1)
+
+
+def test_one_controller_with_per_robot_params_equals_separate_controllers():
+    settings = [ControllerParams(update_distance_px=20.0, radius_px=20.0),
+                ControllerParams(update_distance_px=50.0, radius_px=50.0, periodic_calibration=True, feed="residual")]
+    model = perfect_model(2, 0.4, np.tile([500.0, 700.0], (2, 1)), wheel_mismatch=0.02)
+    joint = Controller(settings, default_trajectory(), make_learner("aia"), 2)
+    run(joint, model, 40.0)
+    for i, params in enumerate(settings):
+        alone_model = perfect_model(1, 0.4, [500.0, 700.0], wheel_mismatch=0.02)
+        alone = Controller(params, default_trajectory(), make_learner("aia"), 1)
+        run(alone, alone_model, 40.0)
+        assert joint.samples[i] == alone.samples[0] and joint.calibrations[i] == alone.calibrations[0]
+        np.testing.assert_allclose(joint.learner.correction[i], alone.learner.correction[0])
+    with pytest.raises(DriftlabError, match="one per robot"):
+        Controller(settings, default_trajectory(), make_learner("aia"), 3)

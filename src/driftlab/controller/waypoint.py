@@ -43,7 +43,8 @@ gets with ``feed="raw"`` (default); ``feed="residual"`` is the naive ablation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -148,22 +149,41 @@ class ControlStep:
     lost: np.ndarray
 
 
+class _PerRobot:
+    """The fields of N :class:`ControllerParams` as ``(N,)`` arrays (``feed_raw``: feed is raw)."""
+
+    def __init__(self, params: Sequence[ControllerParams]) -> None:
+        for f in fields(ControllerParams):
+            if f.name not in ("feed", "correction_frame"):
+                setattr(self, f.name, np.array([getattr(p, f.name) for p in params]))
+        self.feed_raw = np.array([p.feed == "raw" for p in params])
+
+
 class Controller:
     """Calibration, speed law, waypoints, error sampling and correction for N robots.
 
     Args:
-        params: the controller's parameters.
+        params: the controller's parameters, for all robots or one per robot (so one
+            vectorised controller can run a whole grid of settings); the correction frame
+            must be the same for all.
         trajectory: the targets, driven in order, cyclically.
         learner: a learner (or :class:`~driftlab.learners.bank.LearnerBank`) for the N robots;
             one without state is reset, one with state (a saved model) is used as it is.
         n_robots: N.
     """
 
-    def __init__(self, params: ControllerParams, trajectory: Trajectory, learner, n_robots: int) -> None:
-        self.params = params
+    def __init__(self, params: ControllerParams | Sequence[ControllerParams], trajectory: Trajectory,
+                 learner, n_robots: int) -> None:
+        n = int(n_robots)
+        per_robot = [params] * n if isinstance(params, ControllerParams) else list(params)
+        if len(per_robot) != n:
+            raise DriftlabError(f"need one ControllerParams or {n} (one per robot), got {len(per_robot)}")
+        if len({p.correction_frame for p in per_robot}) > 1:
+            raise DriftlabError("every robot of one controller must use the same correction_frame")
+        self.params = per_robot
+        self._prm = _PerRobot(per_robot)
         self.trajectory = trajectory
         self.learner = learner
-        n = int(n_robots)
         if learner.batch_shape is None:
             learner.reset(n)
         elif learner.batch_shape != (n,):
@@ -186,7 +206,7 @@ class Controller:
         self._travelled = np.zeros(n)
         self._acc_residual = np.zeros((n, 2))
         self._acc_raw = np.zeros((n, 2))
-        self._path = params.correction_frame == "path"
+        self._path = per_robot[0].correction_frame == "path"
 
     @property
     def targets_px(self) -> np.ndarray:
@@ -195,7 +215,7 @@ class Controller:
 
     def update(self, time_s: float, positions_px: np.ndarray, valid: np.ndarray | None = None) -> ControlStep:
         """Take one camera frame (``(N, 2)`` px, ``valid`` (N,) where detected) and decide."""
-        prm = self.params
+        prm = self._prm
         pos = np.asarray(positions_px, dtype=float)
         seen = np.isfinite(pos).all(axis=1) if valid is None else np.asarray(valid, bool) & np.isfinite(pos).all(axis=1)
         self._position[seen] = pos[seen]
@@ -241,10 +261,10 @@ class Controller:
             self._anchor[sub] = p[sub]
         sampled = driving & (self._travelled >= prm.update_distance_px)
         if sampled.any():
-            scale = prm.update_distance_px / self._travelled[sampled, None]
+            scale = (prm.update_distance_px[sampled] / self._travelled[sampled])[:, None]
             residual[sampled] = self._acc_residual[sampled] * scale
             raw[sampled] = self._acc_raw[sampled] * scale
-            feed = raw if prm.feed == "raw" else residual
+            feed = np.where(prm.feed_raw[:, None], raw, residual)
             self.learner.update(np.where(sampled[:, None], feed, 0.0), mask=sampled)
             self.samples += sampled
             self.samples_since_calibration += sampled
@@ -254,17 +274,17 @@ class Controller:
 
         reached = driving & (norm(self.targets_px - p) <= prm.radius_px)
         self.target_index[reached] = (self.target_index[reached] + 1) % len(self._targets)
-        if prm.periodic_calibration:
-            again = reached & (self.target_index == 0) & (self.samples_since_calibration >= prm.recalibration_samples)
-            self.phase[again] = CALIBRATING
-            self._phase_start_s[again] = np.nan
+        again = reached & prm.periodic_calibration & (self.target_index == 0) \
+            & (self.samples_since_calibration >= prm.recalibration_samples)
+        self.phase[again] = CALIBRATING
+        self._phase_start_s[again] = np.nan
 
         # --- commands -------------------------------------------------------------------------
         correction = self.learner.correction
         to_target = self.targets_px - p
         aim = unit(to_target)
         mu = from_path_frame(correction, aim) if self._path else correction
-        forward = prm.update_distance_px * aim + mu
+        forward = prm.update_distance_px[:, None] * aim + mu
         theta = np.arctan2(forward[:, 1], forward[:, 0])
         heading = command_heading_deg_cw(theta, self.gamma_rad)
         speed = np.minimum(speed_law(norm(to_target), prm.min_speed, prm.max_speed, prm.dis_max_px), prm.max_speed)
