@@ -63,11 +63,23 @@ def perfect_model(n, heading_rad, start_px, **robot):
                        position_cm=np.asarray(start_px) / PX_PER_CM, heading_rad=heading_rad)
 
 
+def test_recalibration_turns_to_rcs_zero_before_rolling():
+    """A robot arriving at the start heading elsewhere still measures γ exactly."""
+    model = perfect_model(1, 0.9, [500.0, 700.0], heading_gain_per_s=5.0)
+    model.roll(120.0, 0)  # facing RCS 120° when the calibration begins
+    for _ in range(90):
+        model.step(DT)
+    controller = Controller(ControllerParams(), default_trajectory(), make_learner("default"), 1)
+    run(controller, model, 3.5)
+    assert controller.calibrations[0] == 1
+    assert abs(np.angle(np.exp(1j * (controller.gamma_rad[0] - 0.9)))) < np.radians(1.0)
+
+
 def test_calibration_recovers_a_known_offset():
     offsets = np.array([0.3, -2.0, 2.8])
     model = perfect_model(3, offsets, np.tile([800.0, 600.0], (3, 1)))
     controller = Controller(ControllerParams(), default_trajectory(), make_learner("default"), 3)
-    run(controller, model, 2.0)
+    run(controller, model, 3.5)
     assert (controller.calibrations == 1).all()
     np.testing.assert_allclose(np.angle(np.exp(1j * (controller.gamma_rad - offsets))), 0.0, atol=1e-6)
 
@@ -104,14 +116,14 @@ def test_raw_fed_learner_cancels_a_systematic_turn():
 def test_lost_track_stops_the_robot_after_the_timeout():
     model = perfect_model(1, 0.0, [500.0, 700.0])
     controller = Controller(ControllerParams(), default_trajectory(), make_learner("default"), 1)
-    hidden = range(150, 200)  # 5 s to 6.67 s
-    steps = run(controller, model, 8.0, positions=lambda k, p: np.full_like(p, np.nan) if k in hidden else p)
+    hidden = range(200, 250)  # 6.67 s to 8.33 s, after calibrating
+    steps = run(controller, model, 10.0, positions=lambda k, p: np.full_like(p, np.nan) if k in hidden else p)
     speeds = np.array([s.speed[0] for s in steps])
-    lost_for = (np.arange(len(steps)) - 150) * DT
+    lost_for = (np.arange(len(steps)) - 200) * DT
     inside = np.array([k in hidden for k in range(len(steps))])
     assert (speeds[inside & (lost_for > 0.6 + DT)] == 0).all()
     assert speeds[inside & (lost_for < 0.5)].min() > 0
-    assert speeds[200:].max() > 0  # driving again once seen
+    assert speeds[250:].max() > 0  # driving again once seen
 
 
 def test_periodic_calibration_every_six_samples_at_the_start():

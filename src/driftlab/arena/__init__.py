@@ -1,6 +1,6 @@
 """The arena experiment (thesis §6.2): trajectory, passes between m1 and m2, measures."""
 
-from driftlab.arena.metrics import PassMetrics, pass_metrics
+from driftlab.arena.metrics import PassMetrics, metrics_of, pass_metrics
 from driftlab.arena.outliers import SPHERO_TOP_SPEED_PX_S, OutlierFilter
 from driftlab.arena.passes import DIRECTIONS, Passes, detect_passes
 from driftlab.arena.track import Track
@@ -25,5 +25,6 @@ __all__ = [
     "Trajectory",
     "default_trajectory",
     "detect_passes",
+    "metrics_of",
     "pass_metrics",
 ]

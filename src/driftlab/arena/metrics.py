@@ -35,15 +35,22 @@ def pass_metrics(passes: Passes) -> PassMetrics:
 
     The reference distance and r are the ones the passes were detected with.
     """
-    n = len(passes)
+    return metrics_of(passes.d_px, passes.duration_s, passes.radius_px, passes.reference_distance_px)
+
+
+def metrics_of(d_px: np.ndarray, duration_s: np.ndarray, radius_px: float,
+               reference_distance_px: float) -> PassMetrics:
+    """The measures of :func:`pass_metrics` from pass lengths and durations ``(n,)``."""
+    d_px, duration_s = np.asarray(d_px, dtype=float), np.asarray(duration_s, dtype=float)
+    n = len(d_px)
     if n == 0:
         nan = float("nan")
         return PassMetrics(samples=0, mu_d_px=nan, sigma_d_px=nan, mu_t_s=nan, mae_px=nan)
-    mean_abs_error = np.mean(np.abs(passes.d_px - passes.reference_distance_px))
+    mean_abs_error = np.mean(np.abs(d_px - reference_distance_px))
     return PassMetrics(
         samples=n,
-        mu_d_px=float(np.mean(passes.d_px)),
-        sigma_d_px=float(np.std(passes.d_px, ddof=1)) if n > 1 else np.nan,
-        mu_t_s=float(np.mean(passes.duration_s)),
-        mae_px=float(max(mean_abs_error - 2 * passes.radius_px, 0.0)),
+        mu_d_px=float(np.mean(d_px)),
+        sigma_d_px=float(np.std(d_px, ddof=1)) if n > 1 else np.nan,
+        mu_t_s=float(np.mean(duration_s)),
+        mae_px=float(max(mean_abs_error - 2 * radius_px, 0.0)),
     )

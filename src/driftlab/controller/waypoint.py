@@ -3,10 +3,12 @@ and real Spheros.
 
 Each robot, independently:
 
-1. **Calibrates** (§6.1.3): rolls at RCS heading 0 and ``calibration_speed`` for
-   ``calibration_time_s``, stops, waits ``settle_time_s``, and takes ``γ`` from the camera
-   (:mod:`driftlab.controller.heading`).  A roll that moved less than
-   ``min_calibration_px`` is repeated.
+1. **Calibrates** (§6.1.3): turns in place to RCS heading 0 (``align_time_s``), rolls at
+   RCS heading 0 and ``calibration_speed`` for ``calibration_time_s``, stops, waits
+   ``settle_time_s``, and takes ``γ`` from the camera (:mod:`driftlab.controller.heading`).
+   Turning first matters when recalibrating: a robot that arrives heading elsewhere and
+   turns while rolling draws a curve, not the direction of RCS 0.  A roll that moved less
+   than ``min_calibration_px`` is repeated.
 2. **Drives** the trajectory's targets in order: the aim is the unit vector ``a`` from the
    robot's position ``p`` to its target; a target counts as reached within ``radius_px``
    (Table 6.1, r).  The **forward vector** is ``f = u·a + R(a)·μ_c`` (px): the learner's
@@ -54,8 +56,8 @@ from driftlab.controller.speed import speed_law
 from driftlab.errors import DriftlabError
 from driftlab.geometry import from_path_frame, norm, to_path_frame, unit
 
-CALIBRATING, SETTLING, DRIVING = 0, 1, 2
-PHASES = ("calibrating", "settling", "driving")
+ALIGNING, CALIBRATING, SETTLING, DRIVING = 0, 1, 2, 3
+PHASES = ("aligning", "calibrating", "settling", "driving")
 FEEDS = ("raw", "residual")
 FRAMES = ("path", "arena")
 SPEED_MAX = 255.0
@@ -80,6 +82,7 @@ class ControllerParams:
         dis_max_px: Eq. 6.1's ``disMax``, 200 px.
         periodic_calibration: recalibrate at the trajectory's start every
             ``recalibration_samples`` samples (§6.1.3: 6 = three cycles).
+        align_time_s: time to turn in place to RCS 0 before the calibration roll.
         calibration_speed, calibration_time_s: the calibration roll (speed value, s).
         settle_time_s: wait after the calibration roll before reading its end point.
         min_calibration_px: a calibration roll shorter than this is repeated.
@@ -88,6 +91,10 @@ class ControllerParams:
         correction_frame: ``"path"`` (along/right of the aim) or ``"arena"``.
         substep_px: the error is accumulated over camera sub-steps at least this long
             (limits the bias of camera noise on the measured path length).
+        straight_tolerance_deg: a sub-step counts toward a sample only if the aim turned by
+            less than this during it: errors are measured while the robot is sent straight,
+            as in the thesis's motion analysis (§4.1), so that the lag of the robot's heading
+            controller on curves and around targets is not learned as a drive error.
     """
 
     update_distance_px: float = 50.0
@@ -97,6 +104,7 @@ class ControllerParams:
     dis_max_px: float = 200.0
     periodic_calibration: bool = False
     recalibration_samples: int = 6
+    align_time_s: float = 1.5
     calibration_speed: float = 40.0
     calibration_time_s: float = 1.0
     settle_time_s: float = 0.5
@@ -105,6 +113,7 @@ class ControllerParams:
     feed: str = "raw"
     correction_frame: str = "path"
     substep_px: float = 8.0
+    straight_tolerance_deg: float = 10.0
 
     def __post_init__(self) -> None:
         _check("update_distance_px (u)", self.update_distance_px, 0)
@@ -115,9 +124,11 @@ class ControllerParams:
             raise DriftlabError(f"min_speed {self.min_speed!r} is above max_speed {self.max_speed!r}")
         _check("dis_max_px", self.dis_max_px, self.max_speed)
         _check("calibration_speed", self.calibration_speed, 0, SPEED_MAX)
+        _check("straight_tolerance_deg", self.straight_tolerance_deg, 0, 180)
         for name in ("calibration_time_s", "min_calibration_px", "lost_timeout_s", "substep_px"):
             _check(name, getattr(self, name), 0)
         _check("settle_time_s", self.settle_time_s, 0, low_open=False)
+        _check("align_time_s", self.align_time_s, 0, low_open=False)
         if isinstance(self.recalibration_samples, bool) or not isinstance(self.recalibration_samples, int) \
                 or self.recalibration_samples < 1:
             raise DriftlabError(f"recalibration_samples must be an integer >= 1, got {self.recalibration_samples!r}")
@@ -190,7 +201,7 @@ class Controller:
             raise DriftlabError(f"the learner holds {learner.batch_shape} streams, not ({n},)")
         self.n = n
         self._targets = np.asarray(trajectory.targets_px, dtype=float)
-        self.phase = np.full(n, CALIBRATING)
+        self.phase = np.full(n, ALIGNING)
         self.target_index = np.zeros(n, dtype=int)
         self.gamma_rad = np.zeros(n)
         self.samples = np.zeros(n, dtype=int)
@@ -225,10 +236,13 @@ class Controller:
         nan2 = np.full((self.n, 2), np.nan)
         residual, raw = nan2.copy(), nan2.copy()
 
-        # --- calibration: roll at RCS 0, settle, read γ ---------------------------------------
-        begin = (self.phase == CALIBRATING) & np.isnan(self._phase_start_s) & seen
-        self._origin[begin] = p[begin]
+        # --- calibration: turn to RCS 0, roll, settle, read γ -----------------------------------
+        begin = (self.phase == ALIGNING) & np.isnan(self._phase_start_s) & seen
         self._phase_start_s[begin] = time_s
+        aligned = (self.phase == ALIGNING) & (time_s - self._phase_start_s >= prm.align_time_s) & seen
+        self.phase[aligned] = CALIBRATING
+        self._phase_start_s[aligned] = time_s
+        self._origin[aligned] = p[aligned]
         rolled = (self.phase == CALIBRATING) & (time_s - self._phase_start_s >= prm.calibration_time_s)
         self.phase[rolled] = SETTLING
         self._phase_start_s[rolled] = time_s
@@ -241,7 +255,7 @@ class Controller:
         self.samples_since_calibration[done] = 0
         self._start_sample(done, p)
         retry = settled & ~moved
-        self.phase[retry] = CALIBRATING
+        self.phase[retry] = ALIGNING
         self._phase_start_s[retry] = np.nan
 
         # --- driving: targets, error sub-steps and samples ------------------------------------
@@ -249,6 +263,10 @@ class Controller:
         step = p - self._anchor
         length = norm(step)
         sub = driving & (length >= prm.substep_px)
+        aim_now = unit(self.targets_px - p)
+        straight = (self._aim * aim_now).sum(axis=1) >= np.cos(np.radians(prm.straight_tolerance_deg))
+        self._anchor[sub & ~straight] = p[sub & ~straight]  # a turn: skip this sub-step
+        sub &= straight
         if sub.any():
             a, c, s, ell = self._aim[sub], self._command[sub], step[sub], length[sub, None]
             if self._path:
@@ -276,7 +294,7 @@ class Controller:
         self.target_index[reached] = (self.target_index[reached] + 1) % len(self._targets)
         again = reached & prm.periodic_calibration & (self.target_index == 0) \
             & (self.samples_since_calibration >= prm.recalibration_samples)
-        self.phase[again] = CALIBRATING
+        self.phase[again] = ALIGNING
         self._phase_start_s[again] = np.nan
 
         # --- commands -------------------------------------------------------------------------
@@ -292,10 +310,8 @@ class Controller:
         # The aim and command in force from now on, for the error of the next sub-step.
         self._aim[drive_now] = aim[drive_now]
         self._command[drive_now] = unit(forward)[drive_now]
-        calibrating = self.phase == CALIBRATING
-        heading = np.where(calibrating | (self.phase == SETTLING), 0.0, heading)  # keep RCS 0 while stopping
-        speed = np.where(calibrating & ~np.isnan(self._phase_start_s), prm.calibration_speed, speed)
-        speed = np.where((self.phase == SETTLING) | (calibrating & np.isnan(self._phase_start_s)), 0.0, speed)
+        heading = np.where(drive_now, heading, 0.0)  # RCS 0 throughout the calibration
+        speed = np.where(self.phase == CALIBRATING, prm.calibration_speed, np.where(drive_now, speed, 0.0))
         speed = np.where(lost | ~np.isfinite(p).all(axis=1), 0.0, speed)
         return ControlStep(heading, speed, sampled, residual, raw, correction, lost)
 
