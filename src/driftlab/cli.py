@@ -63,6 +63,33 @@ def reproduce_simulation_cmd(out_dir: Path, reps: int, seed: int, no_figures: bo
         click.echo(f"wrote {out_dir}/report.md, 5 CSV files" + ("" if no_figures else " and figures/"))
 
 
+@reproduce.command("arena")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("results/arena"),
+              show_default=True, help="Directory for the CSV files, report.md and figures/.")
+@click.option("--grid", default="thesis", show_default=True,
+              help="thesis: the 24 robot/setting pairs of Table 6.2; full: every robot in every setting.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("--max-minutes", type=float, default=90.0, show_default=True,
+              help="Stop runs whose battery is still charged after this many simulated minutes.")
+@click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress and no summary.")
+def reproduce_arena_cmd(out_dir: Path, grid: str, seed: int, max_minutes: float, no_figures: bool,
+                        quiet: bool) -> None:
+    """The robot experiments of thesis §4.1 and §6.2 on the virtual fleet.
+
+    Writes motion_analysis.csv, arena.csv, passes.csv, report.md and figures/*.png.
+    """
+    from driftlab.experiments.arena import reproduce_arena
+
+    if not max_minutes > 0:
+        raise DriftlabError(f"--max-minutes must be > 0, got {max_minutes!r}")
+    with _progress(quiet) as stage:
+        reproduce_arena(out_dir, grid=grid, seed=seed, figures=not no_figures, max_minutes=max_minutes,
+                        on_stage=stage)
+    if not quiet:
+        click.echo(f"wrote {out_dir}/report.md, 3 CSV files" + ("" if no_figures else " and figures/"))
+
+
 # -------------------------------------------------------------------------------- noise
 @cli.group()
 def noise() -> None:
@@ -141,6 +168,54 @@ def simulate(noise_specs: tuple[str, ...], change_every: int | None, learner: st
     click.echo(f"  noise mean at the last step  mu = ({mu[0]:.3f}, {mu[1]:.3f}) cm; ideal correction -mu")
     for label, v in (("muc", s.muc), ("sigma_c", s.sc), ("median", s.median), ("AE", s.ae), ("|muc + mu|", s.error)):
         click.echo(f"  {label:<12} ({v[0]:.3f}, {v[1]:.3f})")
+
+
+# ------------------------------------------------------------------------------- models
+@cli.group()
+def models() -> None:
+    """The learned models kept between runs (one per robot and floor; $DRIFTLAB_HOME/models.sqlite)."""
+
+
+@models.command("list")
+def models_list() -> None:
+    """List the stored models."""
+    from driftlab.live.models import ModelStore
+
+    store = ModelStore()
+    rows = store.list()
+    if not rows:
+        click.echo(f"no models in {store.path}")
+    for m in rows:
+        click.echo(f"{m.robot:<8} {m.floor:<8} {m.learner:<8} {m.samples:6d} samples  correction "
+                   f"({m.correction_px[0]:+.2f}, {m.correction_px[1]:+.2f}) px  {m.updated}")
+
+
+@models.command("show")
+@click.argument("robot")
+@click.argument("floor")
+def models_show(robot: str, floor: str) -> None:
+    """Print one model (learner, parameters, state) as JSON."""
+    import json
+
+    from driftlab.live.models import ModelStore
+
+    model = ModelStore().get(robot, floor)
+    if model is None:
+        raise DriftlabError(f"no model for {robot} on {floor}")
+    click.echo(json.dumps(model.state, indent=2))
+
+
+@models.command("delete")
+@click.argument("robot")
+@click.argument("floor", required=False)
+def models_delete(robot: str, floor: str | None) -> None:
+    """Delete a robot's model on FLOOR (or on every floor)."""
+    from driftlab.live.models import ModelStore
+
+    n = ModelStore().delete(robot, floor)
+    if n == 0:
+        raise DriftlabError(f"no model for {robot}" + (f" on {floor}" if floor else ""))
+    click.echo(f"deleted {n} model(s) of {robot}")
 
 
 @cli.command("learners")

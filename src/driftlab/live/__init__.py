@@ -1,0 +1,1 @@
+"""Live runs of real or virtual robots: the run log, the learned-model store, the drive loop."""

@@ -1,0 +1,105 @@
+"""The learned-model store: each robot's learner state per floor, kept between runs.
+
+A local SQLite database (default ``$DRIFTLAB_HOME/models.sqlite``, ``DRIFTLAB_HOME``
+defaulting to ``~/.local/share/driftlab``).  Every write is one transaction, so a model is
+stored whole or not at all; the state is the learner's :meth:`~driftlab.learners.Learner.to_dict`
+as JSON, for one robot (batch shape ``(1,)``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from driftlab.errors import DriftlabError
+from driftlab.learners import Learner, learner_from_dict
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS models (
+    robot TEXT NOT NULL,
+    floor TEXT NOT NULL,
+    learner TEXT NOT NULL,
+    samples INTEGER NOT NULL,
+    correction_x REAL NOT NULL,
+    correction_y REAL NOT NULL,
+    state TEXT NOT NULL,
+    updated TEXT NOT NULL,
+    PRIMARY KEY (robot, floor)
+)
+"""
+
+
+def default_store_path() -> Path:
+    home = os.environ.get("DRIFTLAB_HOME") or Path.home() / ".local" / "share" / "driftlab"
+    return Path(home) / "models.sqlite"
+
+
+@dataclass(frozen=True)
+class StoredModel:
+    """One row of the store."""
+
+    robot: str
+    floor: str
+    learner: str
+    samples: int
+    correction_px: tuple[float, float]
+    updated: str
+    state: dict[str, Any]
+
+    def learner_object(self) -> Learner:
+        return learner_from_dict(self.state)
+
+
+class ModelStore:
+    """Learned models by (robot, floor)."""
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.path = Path(path) if path is not None else default_store_path()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(self.path)
+            self._db.execute(SCHEMA)
+            self._db.commit()
+        except (OSError, sqlite3.Error) as exc:
+            raise DriftlabError(f"cannot open the model store {self.path}: {exc}") from None
+
+    def save(self, robot: str, floor: str, learner: Learner) -> None:
+        """Store ``learner`` (one robot's, batch shape ``(1,)``) as the model of ``robot`` on ``floor``."""
+        c = learner.correction.reshape(-1, 2)[0]
+        row = (robot, floor, learner.name, int(learner.count.sum()), float(c[0]), float(c[1]),
+               json.dumps(learner.to_dict()), datetime.now(timezone.utc).isoformat(timespec="seconds"))
+        with self._db:
+            self._db.execute("INSERT OR REPLACE INTO models VALUES (?, ?, ?, ?, ?, ?, ?, ?)", row)
+
+    def get(self, robot: str, floor: str) -> StoredModel | None:
+        cur = self._db.execute("SELECT robot, floor, learner, samples, correction_x, correction_y, updated, state "
+                               "FROM models WHERE robot = ? AND floor = ?", (robot, floor))
+        row = cur.fetchone()
+        return None if row is None else self._model(row)
+
+    def list(self) -> list[StoredModel]:
+        cur = self._db.execute("SELECT robot, floor, learner, samples, correction_x, correction_y, updated, state "
+                               "FROM models ORDER BY robot, floor")
+        return [self._model(row) for row in cur.fetchall()]
+
+    def delete(self, robot: str, floor: str | None = None) -> int:
+        """Delete a robot's model on ``floor`` (or on every floor); return how many were deleted."""
+        with self._db:
+            if floor is None:
+                cur = self._db.execute("DELETE FROM models WHERE robot = ?", (robot,))
+            else:
+                cur = self._db.execute("DELETE FROM models WHERE robot = ? AND floor = ?", (robot, floor))
+        return cur.rowcount
+
+    def close(self) -> None:
+        self._db.close()
+
+    @staticmethod
+    def _model(row: tuple) -> StoredModel:
+        robot, floor, learner, samples, cx, cy, updated, state = row
+        return StoredModel(robot, floor, learner, samples, (cx, cy), updated, json.loads(state))
