@@ -170,6 +170,68 @@ def simulate(noise_specs: tuple[str, ...], change_every: int | None, learner: st
         click.echo(f"  {label:<12} ({v[0]:.3f}, {v[1]:.3f})")
 
 
+# ---------------------------------------------------------------------------- fit-robot
+@cli.command("fit-robot")
+@click.option("--errors", "error_files", multiple=True, metavar="FLOOR:DISTANCE:FILE",
+              help="Recorded straight-drive errors (CSV with x,y in cm, first run as reference) "
+                   "for one setting, e.g. pvc:50:pvc50.csv; repeat for each setting.")
+@click.option("--table", "table_robot", default=None, metavar="ROBOT",
+              help="Fit to the thesis's Table 4.3 rows of PGW or YRB instead of recorded errors.")
+@click.option("--start", "start_robot", default=None, metavar="ROBOT",
+              help="Start from this fleet robot's parameters (default: the --table robot, else a perfect robot).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fit's simulated runs.")
+@click.option("--out", "out_json", type=click.Path(path_type=Path), default=None,
+              help="Write the fitted robot and floors as JSON.")
+def fit_robot_cmd(error_files: tuple[str, ...], table_robot: str | None, start_robot: str | None,
+                  seed: int, out_json: Path | None) -> None:
+    """Fit a robot's parameters to straight-drive errors (thesis §4.1, Table 4.3).
+
+    Prints each setting's fitted moments beside the target, with z = (fitted − target) /
+    sampling standard deviation of the target (|z| <= 2 counts as reproduced).
+    """
+    import dataclasses
+    import json
+
+    from driftlab.noise import load_errors_csv
+    from driftlab.output import write_text_atomic
+    from driftlab.robot.fit import fit_robot, fit_robot_from_errors
+    from driftlab.robot.fleet import get_robot
+    from driftlab.robot.params import get_surface
+    from driftlab.robot.straight_drive import DRIVE_DURATION_S, table_4_3
+    from driftlab.validate import check_int
+
+    if bool(error_files) == bool(table_robot):
+        raise DriftlabError("give either --errors FLOOR:DISTANCE:FILE (repeatable) or --table ROBOT")
+    check_int("seed", seed, 0)
+    start = get_robot(start_robot or table_robot) if (start_robot or table_robot) else None
+    if table_robot:
+        fit = fit_robot(table_4_3(table_robot), start, seed=seed)
+    else:
+        errors = {}
+        for spec in error_files:
+            parts = spec.split(":", 2)
+            if len(parts) != 3 or not parts[1].isdigit():
+                raise DriftlabError(f"bad --errors {spec!r}; expected FLOOR:DISTANCE:FILE, e.g. pvc:50:pvc50.csv")
+            floor, distance = get_surface(parts[0]).name, int(parts[1])
+            if distance not in DRIVE_DURATION_S:
+                raise DriftlabError(f"distance must be one of {sorted(DRIVE_DURATION_S)} cm, got {distance}")
+            errors[(floor, distance)] = load_errors_csv(parts[2])
+        fit = fit_robot_from_errors(errors, start, seed=seed)
+    click.echo("setting        target mean    fitted mean    z         target std     fitted std     z")
+    for row in fit.rows:
+        click.echo(f"{row.floor:>6} {row.distance_cm:>3} cm  ({row.target.mean_cm[0]:5.2f}, {row.target.mean_cm[1]:5.2f})"
+                   f"  ({row.mean_cm[0]:5.2f}, {row.mean_cm[1]:5.2f})  ({row.z_mean[0]:+.1f}, {row.z_mean[1]:+.1f})"
+                   f"  ({row.target.std_cm[0]:5.2f}, {row.target.std_cm[1]:5.2f})  ({row.std_cm[0]:5.2f}, {row.std_cm[1]:5.2f})"
+                   f"  ({row.z_std[0]:+.1f}, {row.z_std[1]:+.1f})")
+    click.echo(f"rcs_drift_deg_min = {fit.params.rcs_drift_deg_min:.4f}; "
+               + "; ".join(f"{name}: kick {f.start_kick_deg:.2f} deg, grip {f.grip_delay_s:.4f} s, slip {f.slip_sd:.4f}"
+                           for name, f in fit.surfaces.items()))
+    if out_json is not None:
+        data = {"robot": dataclasses.asdict(fit.params),
+                "floors": {name: dataclasses.asdict(f) for name, f in fit.surfaces.items()}}
+        write_text_atomic(out_json, json.dumps(data, indent=2) + "\n")
+
+
 # ------------------------------------------------------------------------------- models
 @cli.group()
 def models() -> None:

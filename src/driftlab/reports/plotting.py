@@ -18,10 +18,11 @@ def pyplot() -> Any:
     return plt
 
 
-def save(fig: Any, path: Path) -> str:
+def save(fig: Any, path: Path, tight: bool = True) -> str:
     """Save and close ``fig``; return the file name (for the report's links)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     fig.savefig(path, metadata={"Software": None})  # no version stamp: same seed, same bytes
     pyplot().close(fig)
     return path.name

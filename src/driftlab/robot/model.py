@@ -1,0 +1,304 @@
+"""The simulated Sphero, vectorised over robots (thesis §1, §3.1, §4.1.1, §6.3.2).
+
+Frames, at every boundary of this module:
+
+- **arena**: cm, x right, y down (the overhead camera's image convention).  Arena headings are
+  radians measured from +x toward +y; with y down that is *clockwise on the screen*.
+- **RCS**, the robot's own heading frame (thesis §1): degrees clockwise, 0 = the direction the
+  robot faced at power-on (or at the last :meth:`SpheroModel.reset_heading`).  The Sphero's
+  roll command takes this angle.
+- The map between them: ``arena_heading_rad = rcs_offset_rad + radians(rcs_heading_deg)``.
+  Both angles grow clockwise on the screen, so there is no sign flip; the offset is unknown to
+  a user (calibration, thesis §6.1.3, estimates it) and drifts during a run (§6.3.2).
+
+One :meth:`SpheroModel.step` of length ``dt`` advances all N robots with NumPy operations:
+
+1. battery: ``charge −= (idle + (1 − idle)·s/255)·dt/runtime`` (see
+   :class:`~driftlab.robot.params.RobotParams`); at 0 the robot stops for good; below the fade
+   fraction the speed and acceleration limits scale with ``fade = charge/fade_fraction``;
+2. target speed ``v* = s·(200/255)·speed_gain·speed_factor`` (Eq. 4.1–4.3), 0 below the floor's
+   stiction speed, at most ``fade·255·(200/255)·speed_gain·speed_factor``;
+3. breakaway: a robot at rest asked to move waits an exponential dead time (the floor's grip
+   delay, slip) and, when the shell grips, its heading jumps by a normal kick (lateral scatter);
+4. speed: ``v ← v + clip(v* − v, −a·dt, fade·a·dt)``, the bounded acceleration; the distance
+   rolled in the step is the trapezoid ``(v_old + v)/2·dt`` (exact for a linear ramp), less the
+   rolling slip: ``ds = (v_old + v)/2·dt·(1 − slip_sd·u)`` with ``u`` a unit Ornstein–Uhlenbeck
+   process, ``u ← ρ·u + √(1 − ρ²)·Z``, ``ρ = e^{−dt/τ}`` (exact discretisation);
+5. RCS drift: ``offset += rate·dt + walk·√dt·Z``;
+6. heading: the proportional yaw controller on the gyro heading ``h = degrees(ψ − offset)``,
+   discretised exactly, ``Δψ_c = clip(radians(wrap(h* − h))·(1 − e^{−K·dt}), ±ω_max·dt)``, plus
+   the wheel-mismatch turn ``Δψ_d = −mismatch/track·ds`` (curvature, so the path of a robot
+   without heading control is a circle of radius ``track/|mismatch|`` whatever its speed);
+7. position: ``p += ds·(cos, sin)(ψ + Δψ/2) + noise``, the midpoint heading, so a circle of
+   radius ``R`` is followed with a radius error below ``R·Δψ²/24`` per step.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from driftlab.errors import DriftlabError
+from driftlab.robot.params import RobotParams, Surface, stack
+
+#: The largest speed value of the Sphero's roll command (thesis §1).
+SPEED_MAX = 255
+#: Nominal ground speed per speed unit, cm/s: 255 ≈ 200 cm/s, linear (thesis Eq. 4.1–4.3).
+SPEED_CM_S_PER_UNIT = 200.0 / SPEED_MAX
+
+
+def check_speed(speed: ArrayLike) -> NDArray[np.float64]:
+    """The speed command as floats, or DriftlabError unless every value is in [0, 255] (thesis §1)."""
+    s = np.asarray(speed, dtype=float)
+    bad = ~((s >= 0) & (s <= SPEED_MAX))
+    if bad.any():
+        raise DriftlabError(f"speed must be in [0, {SPEED_MAX}] (unitless), got {s[bad].flat[0]!r}")
+    return s
+
+
+def speed_to_cm_s(speed: ArrayLike) -> NDArray[np.float64]:
+    """Nominal ground speed in cm/s of a speed value in [0, 255] (thesis Eq. 4.1–4.3, 1 unit ≈ 0.784 cm/s)."""
+    return check_speed(speed) * SPEED_CM_S_PER_UNIT
+
+
+def wrap_deg(angle_deg: ArrayLike) -> NDArray[np.float64]:
+    """Angles wrapped to [−180, 180) degrees."""
+    return (np.asarray(angle_deg, dtype=float) + 180.0) % 360.0 - 180.0
+
+
+def rcs_drift_rad(
+    rate_deg_min: ArrayLike, random_walk_deg_sqrt_min: ArrayLike, dt_s: ArrayLike, rng: np.random.Generator
+) -> NDArray[np.float64]:
+    """Change of the RCS-to-arena offset over ``dt_s`` seconds, radians (thesis §1, §6.3.2).
+
+    ``Δoffset = radians(rate·dt/60 + walk·√(dt/60)·Z)`` with ``Z ~ N(0, 1)``: a deterministic
+    drift (deg/min) plus a random walk (deg/√min); positive is clockwise on the screen.  The
+    arguments broadcast against each other; one standard normal is drawn per element.
+    """
+    rate, walk, dt = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (rate_deg_min, random_walk_deg_sqrt_min, dt_s)))
+    minutes = dt / 60.0
+    return np.radians(rate * minutes + walk * np.sqrt(minutes) * rng.standard_normal(rate.shape))
+
+
+class SpheroModel:
+    """N simulated Spheros on a floor, advanced together (thesis §1; module docstring for the maths).
+
+    Args:
+        params: one :class:`RobotParams` per robot (N of them).
+        surface: the floor, one for all robots or one per robot.
+        rng: the only source of randomness; the same seed gives identical trajectories.
+        position_cm: ``(N, 2)`` start positions in the arena frame, cm (default: all at 0).
+        heading_rad: ``(N,)`` arena headings at power-on, radians from +x toward +y (default 0).
+            This is also the initial RCS offset: RCS 0 points where the robot faced.
+        battery_fraction: ``(N,)`` initial charge in (0, 1] (default: full).
+    """
+
+    def __init__(
+        self,
+        params: Sequence[RobotParams],
+        surface: Surface | Sequence[Surface],
+        rng: np.random.Generator,
+        position_cm: ArrayLike | None = None,
+        heading_rad: ArrayLike | None = None,
+        battery_fraction: ArrayLike | None = None,
+    ) -> None:
+        if isinstance(params, RobotParams):
+            raise DriftlabError("params must be a sequence of RobotParams, one per robot, got a single RobotParams")
+        self._n = len(params)
+        self._robot = stack(params)
+        surfaces = [surface] * self._n if isinstance(surface, Surface) else list(surface)
+        if len(surfaces) != self._n:
+            raise DriftlabError(f"need one surface or {self._n} (one per robot), got {len(surfaces)}")
+        self._floor = stack(surfaces)
+        self._rng = rng
+        n = self._n
+        self._p = self._array("position_cm", 0.0 if position_cm is None else position_cm, (n, 2)).copy()
+        self._psi = self._array("heading_rad", 0.0 if heading_rad is None else heading_rad, (n,)).copy()
+        self._offset = self._psi.copy()
+        self._charge = self._array("battery_fraction", 1.0 if battery_fraction is None else battery_fraction, (n,)).copy()
+        bad = ~((self._charge > 0) & (self._charge <= 1))
+        if bad.any():
+            raise DriftlabError(f"battery_fraction must be in (0, 1], got {self._charge[bad][0]!r}")
+        self._alive = np.ones(n, dtype=bool)
+        self._v = np.zeros(n)
+        self._command_deg = np.zeros(n)
+        self._command_speed = np.zeros(n)
+        self._gripping = np.zeros(n, dtype=bool)
+        self._grip_left_s = np.zeros(n)
+        self._pending_kick_rad = np.zeros(n)
+        self._slip_state = rng.standard_normal(n)
+        self._time_s = 0.0
+
+    # -- commands (the Sphero's own API, RCS degrees clockwise) --------------------------------
+
+    def roll(self, heading_deg_cw: ArrayLike, speed: ArrayLike, mask: ArrayLike | None = None) -> None:
+        """Sphero roll: turn to ``heading_deg_cw`` (RCS, degrees clockwise) and roll at ``speed`` (0–255).
+
+        Both broadcast to ``(N,)``; ``mask`` (N,) selects the robots commanded (default all).
+        """
+        heading = self._array("heading_deg_cw", heading_deg_cw, (self._n,))
+        speed_value = check_speed(self._array("speed", speed, (self._n,)))
+        m = self._mask(mask)
+        self._command_deg[m] = heading[m] % 360.0
+        self._command_speed[m] = speed_value[m]
+
+    def stop(self, mask: ArrayLike | None = None) -> None:
+        """Sphero stop: speed 0 at the current commanded heading; the robot brakes at its acceleration bound."""
+        self._command_speed[self._mask(mask)] = 0.0
+
+    def reset_heading(self, mask: ArrayLike | None = None) -> None:
+        """Sphero set-heading / reset-aim: the current heading becomes RCS 0 (thesis §6.1.3).
+
+        The offset becomes the current arena heading and the commanded heading 0, so the robot
+        does not turn.
+        """
+        m = self._mask(mask)
+        self._offset[m] = self._psi[m]
+        self._command_deg[m] = 0.0
+
+    # -- dynamics -------------------------------------------------------------------------------
+
+    def step(self, dt_s: float) -> None:
+        """Advance all robots by ``dt_s`` seconds (the seven stages of the module docstring)."""
+        if not (isinstance(dt_s, (int, float)) and 0 < dt_s < float("inf")):
+            raise DriftlabError(f"dt_s must be a positive number of seconds, got {dt_s!r}")
+        r, f, n = self._robot, self._floor, self._n
+
+        # 1. battery
+        draw = r["battery_idle_draw"] + (1.0 - r["battery_idle_draw"]) * self._command_speed / SPEED_MAX
+        self._charge = np.maximum(self._charge - draw * dt_s / (60.0 * r["battery_runtime_min"]), 0.0)
+        self._alive &= self._charge > 0
+        fade = np.minimum(self._charge / r["battery_fade_fraction"], 1.0)
+
+        # 2. target ground speed (Eq. 4.1–4.3), stiction and the fading battery
+        cm_s_per_unit = SPEED_CM_S_PER_UNIT * r["speed_gain"] * f["speed_factor"]
+        v_command = self._command_speed * cm_s_per_unit
+        v_target = np.where(self._alive & (v_command >= f["stiction_speed_cm_s"]), v_command, 0.0)
+        v_target = np.minimum(v_target, fade * SPEED_MAX * cm_s_per_unit)
+
+        # 3. breakaway: grip delay (slip) and heading kick (lateral scatter), both drawn when the
+        #    robot starts, so the kick does not depend on the step in which the shell grips
+        start = self._alive & (self._v == 0) & (v_target > 0) & ~self._gripping
+        if start.any():
+            delay_s = f["grip_delay_s"] * self._rng.standard_exponential(n)
+            kick_rad = np.radians(f["start_kick_deg"]) * self._rng.standard_normal(n)
+            self._grip_left_s = np.where(start, delay_s, self._grip_left_s)
+            self._pending_kick_rad = np.where(start, kick_rad, self._pending_kick_rad)
+        self._grip_left_s -= dt_s
+        self._gripping = (self._gripping | start) & (v_target > 0)
+        gripped = self._gripping & (self._grip_left_s <= 0)
+        rolling_s = np.where(gripped, -self._grip_left_s, np.where(self._gripping, 0.0, dt_s))
+        self._psi += np.where(gripped, self._pending_kick_rad, 0.0)
+        self._gripping &= ~gripped
+
+        # 4. speed with bounded acceleration; distance over the ground (trapezoid less rolling slip)
+        a = r["max_accel_cm_s2"]
+        v_old = self._v
+        self._v = np.where(self._alive, v_old + np.clip(v_target - v_old, -a * rolling_s, fade * a * rolling_s), 0.0)
+        rho = np.exp(-dt_s / f["slip_correlation_s"])
+        self._slip_state = rho * self._slip_state + np.sqrt(1.0 - rho**2) * self._rng.standard_normal(n)
+        ds = np.where(self._alive, 0.5 * (v_old + self._v) * rolling_s, 0.0) * self._ground_fraction()
+
+        # 5. RCS drift
+        self._offset += rcs_drift_rad(r["rcs_drift_deg_min"], r["rcs_random_walk_deg_sqrt_min"], dt_s, self._rng)
+
+        # 6. heading: proportional yaw controller on the gyro heading, plus the wheel mismatch
+        error_rad = np.radians(wrap_deg(self._command_deg - np.degrees(self._psi - self._offset)))
+        max_turn = np.radians(r["max_turn_rate_deg_s"]) * dt_s
+        turn = np.clip(error_rad * -np.expm1(-r["heading_gain_per_s"] * dt_s), -max_turn, max_turn)
+        dpsi = np.where(self._alive, turn, 0.0) - r["wheel_mismatch"] / r["track_cm"] * ds
+
+        # 7. position along the midpoint heading, plus process noise growing with √distance
+        mid = self._psi + 0.5 * dpsi
+        noise = (r["position_noise_cm_sqrt_m"] * np.sqrt(ds / 100.0))[:, None] * self._rng.standard_normal((n, 2))
+        self._p += ds[:, None] * np.column_stack((np.cos(mid), np.sin(mid))) + noise
+        self._psi += dpsi
+        self._time_s += dt_s
+
+    # -- observed and true state -----------------------------------------------------------------
+
+    @property
+    def n_robots(self) -> int:
+        """N, the number of robots."""
+        return self._n
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since construction, s."""
+        return self._time_s
+
+    @property
+    def position_cm(self) -> NDArray[np.float64]:
+        """``(N, 2)`` true positions, arena frame, cm (x right, y down)."""
+        return self._p.copy()
+
+    @property
+    def heading_rad(self) -> NDArray[np.float64]:
+        """``(N,)`` true arena headings, radians from +x toward +y (clockwise on screen), in [−π, π)."""
+        return (self._psi + np.pi) % (2 * np.pi) - np.pi
+
+    @property
+    def rcs_heading_deg(self) -> NDArray[np.float64]:
+        """``(N,)`` the robot's own (gyro) heading, RCS degrees clockwise, in [0, 360)."""
+        return np.degrees(self._psi - self._offset) % 360.0
+
+    @property
+    def rcs_offset_rad(self) -> NDArray[np.float64]:
+        """``(N,)`` the true arena heading of RCS 0, radians (hidden on a real robot), in [−π, π)."""
+        return (self._offset + np.pi) % (2 * np.pi) - np.pi
+
+    @property
+    def speed_cm_s(self) -> NDArray[np.float64]:
+        """``(N,)`` the speed the wheels drive the shell at, cm/s (before rolling slip)."""
+        return self._v.copy()
+
+    @property
+    def velocity_cm_s(self) -> NDArray[np.float64]:
+        """``(N, 2)`` ground velocity (after rolling slip), arena frame, cm/s."""
+        return (self._v * self._ground_fraction())[:, None] * np.column_stack((np.cos(self._psi), np.sin(self._psi)))
+
+    @property
+    def moving(self) -> NDArray[np.bool_]:
+        """``(N,)`` True where the wheels drive the shell (speed > 0)."""
+        return self._v > 0
+
+    @property
+    def battery_fraction(self) -> NDArray[np.float64]:
+        """``(N,)`` remaining charge in [0, 1] (hidden on a real robot)."""
+        return self._charge.copy()
+
+    @property
+    def battery_alive(self) -> NDArray[np.bool_]:
+        """``(N,)`` False once the battery has run empty; the robot then never moves again."""
+        return self._alive.copy()
+
+    @property
+    def battery_charged(self) -> NDArray[np.bool_]:
+        """``(N,)`` what a real Sphero reports (thesis §1): True above the fade fraction, else "empty"."""
+        return self._charge > self._robot["battery_fade_fraction"]
+
+    # -- helpers ---------------------------------------------------------------------------------
+
+    def _array(self, name: str, value: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.float64]:
+        a = np.asarray(value, dtype=float)
+        try:
+            a = np.broadcast_to(a, shape)
+        except ValueError:
+            raise DriftlabError(f"{name} must broadcast to shape {shape}, got shape {a.shape}") from None
+        if not np.isfinite(a).all():
+            raise DriftlabError(f"{name} must be finite, got {a[~np.isfinite(a)].flat[0]!r}")
+        return a
+
+    def _ground_fraction(self) -> NDArray[np.float64]:
+        """``(N,)`` the fraction of the wheels' motion the shell makes over the ground (rolling slip)."""
+        return np.maximum(1.0 - self._floor["slip_sd"] * self._slip_state, 0.0)
+
+    def _mask(self, mask: ArrayLike | None) -> NDArray[np.bool_]:
+        if mask is None:
+            return np.ones(self._n, dtype=bool)
+        m = np.asarray(mask)
+        if m.dtype != bool or m.shape != (self._n,):
+            raise DriftlabError(f"mask must be a boolean array of shape ({self._n},), got {m.dtype} {m.shape}")
+        return m
