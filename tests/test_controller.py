@@ -149,3 +149,20 @@ def test_one_controller_with_per_robot_params_equals_separate_controllers():
         np.testing.assert_allclose(joint.learner.correction[i], alone.learner.correction[0])
     with pytest.raises(DriftlabError, match="one per robot"):
         Controller(settings, default_trajectory(), make_learner("aia"), 3)
+
+
+def test_one_at_a_time_calibrates_robots_in_turn():
+    offsets = np.array([0.3, 1.2, -2.0])
+    starts = np.array([[400.0, 300.0], [800.0, 300.0], [1200.0, 300.0]])
+    model = perfect_model(3, offsets, starts)
+    controller = Controller(ControllerParams(), default_trajectory(), make_learner("default"), 3, one_at_a_time=True)
+    calibrating_at_once, done_at = [], np.full(3, np.nan)
+    for k in range(int(12 / DT)):
+        step = controller.update(k * DT, model.position_cm * PX_PER_CM)
+        calibrating_at_once.append(int(((controller.phase < 3) & (step.speed > 0)).sum()))
+        done_at[np.isnan(done_at) & (controller.calibrations > 0)] = k * DT
+        model.roll(step.heading_deg_cw, step.speed)
+        model.step(DT)
+    assert max(calibrating_at_once) == 1  # never two calibration rolls at once
+    assert (controller.calibrations == 1).all() and np.all(np.diff(done_at) > 2.5)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (controller.gamma_rad - offsets))), 0.0, atol=1e-6)

@@ -181,10 +181,12 @@ class Controller:
         learner: a learner (or :class:`~driftlab.learners.bank.LearnerBank`) for the N robots;
             one without state is reset, one with state (a saved model) is used as it is.
         n_robots: N.
+        one_at_a_time: calibrate one robot at a time, the others waiting stopped (a shared
+            arena: a calibration roll must not meet another robot, §6.1.3).
     """
 
     def __init__(self, params: ControllerParams | Sequence[ControllerParams], trajectory: Trajectory,
-                 learner, n_robots: int) -> None:
+                 learner, n_robots: int, one_at_a_time: bool = False) -> None:
         n = int(n_robots)
         per_robot = [params] * n if isinstance(params, ControllerParams) else list(params)
         if len(per_robot) != n:
@@ -192,6 +194,7 @@ class Controller:
         if len({p.correction_frame for p in per_robot}) > 1:
             raise DriftlabError("every robot of one controller must use the same correction_frame")
         self.params = per_robot
+        self.one_at_a_time = bool(one_at_a_time)
         self._prm = _PerRobot(per_robot)
         self.trajectory = trajectory
         self.learner = learner
@@ -238,6 +241,12 @@ class Controller:
 
         # --- calibration: turn to RCS 0, roll, settle, read γ -----------------------------------
         begin = (self.phase == ALIGNING) & np.isnan(self._phase_start_s) & seen
+        if self.one_at_a_time:
+            busy = (self.phase < DRIVING) & ~np.isnan(self._phase_start_s)
+            first = np.flatnonzero(begin)[:1]
+            begin = np.zeros(self.n, bool)
+            if not busy.any() and first.size:
+                begin[first] = True
         self._phase_start_s[begin] = time_s
         aligned = (self.phase == ALIGNING) & (time_s - self._phase_start_s >= prm.align_time_s) & seen
         self.phase[aligned] = CALIBRATING
