@@ -170,6 +170,27 @@ def simulate(noise_specs: tuple[str, ...], change_every: int | None, learner: st
         click.echo(f"  {label:<12} ({v[0]:.3f}, {v[1]:.3f})")
 
 
+# -------------------------------------------------------------------------------- track
+@cli.command()
+@click.argument("source")
+@click.option("--robots", "robots_file", type=click.Path(path_type=Path), required=True,
+              help="The robots file (TOML): each robot's name and LED colour.")
+@click.option("--out", "out_csv", type=click.Path(path_type=Path), default=Path("tracks.csv"), show_default=True)
+@click.option("--fps", type=float, default=None, help="Frame rate of an image folder (default 30).")
+@click.option("--full-frame", is_flag=True, help="Search every frame whole (no windows around the last positions).")
+@click.option("--max-frames", type=int, default=None, help="Stop after this many frames (a camera runs until then).")
+def track(source: str, robots_file: Path, out_csv: Path, fps: float | None, full_frame: bool,
+          max_frames: int | None) -> None:
+    """Track the robots' glowing shells in SOURCE (a camera index, a video file or a folder of images).
+
+    Writes frame, time_s, robot, x_px, y_px, status (ok or lost; x, y empty when lost).
+    """
+    from driftlab.tracking import track_source
+
+    n = track_source(source, robots_file, out_csv, fps=fps, full_frame=full_frame, max_frames=max_frames)
+    click.echo(f"tracked {n} frames into {out_csv}")
+
+
 # ---------------------------------------------------------------------------- fit-robot
 @cli.command("fit-robot")
 @click.option("--errors", "error_files", multiple=True, metavar="FLOOR:DISTANCE:FILE",

@@ -132,17 +132,26 @@ def render_arena_report(study: ArenaStudy, figures: dict[str, str] | None) -> st
     out += ["## Closed-loop ablation: raw- versus residual-fed learners", "",
             "The same pairs, the learners fed the residual error the camera sees instead of the "
             "reconstructed raw error (thesis.md errata 5).", "",
-            "| learner | pairs where raw has the lower σ_d | mean σ_d raw | mean σ_d residual | mean MAE raw | mean MAE residual |",
-            "|---|---|---|---|---|---|"]
+            "| learner | pairs where raw has the lower σ_d | median σ_d raw / residual | median MAE raw / residual "
+            "| median lateral correction raw / residual (px per u) |",
+            "|---|---|---|---|---|"]
+    index = {run.key(): i for i, run in enumerate(res.runs)}
     for name in LEARNERS[1:]:
-        raw_rows, res_rows = [], []
+        raw_rows, res_rows, raw_c, res_c = [], [], [], []
         for robot, (floor, periodic, u, r) in pairs(study.grid):
-            raw_rows.append(rows[(robot, floor, periodic, u, r, name, "raw")])
-            res_rows.append(rows[(robot, floor, periodic, u, r, name, "residual")])
+            for feed, rows_, corr in (("raw", raw_rows, raw_c), ("residual", res_rows, res_c)):
+                key = (robot, floor, periodic, u, r, name, feed)
+                rows_.append(rows[key])
+                corr.append(abs(res.correction_px[index[key], 1]))
         better = sum(a["sigma_d"] < b["sigma_d"] for a, b in zip(raw_rows, res_rows))
-        mean = lambda rs, key: np.nanmean([x[key] for x in rs])  # noqa: E731
-        out.append(f"| {name.upper()} | {better} of {len(raw_rows)} | {_fmt(mean(raw_rows, 'sigma_d'))} | "
-                   f"{_fmt(mean(res_rows, 'sigma_d'))} | {_fmt(mean(raw_rows, 'mae'))} | {_fmt(mean(res_rows, 'mae'))} |")
+        median = lambda rs, key: np.nanmedian([x[key] for x in rs])  # noqa: E731
+        out.append(f"| {name.upper()} | {better} of {len(raw_rows)} | {_fmt(median(raw_rows, 'sigma_d'))} / "
+                   f"{_fmt(median(res_rows, 'sigma_d'))} | {_fmt(median(raw_rows, 'mae'))} / {_fmt(median(res_rows, 'mae'))} | "
+                   f"{_fmt(np.median(raw_c), 2)} / {_fmt(np.median(res_c), 2)} |")
+    out += ["", "Medians over the pairs, because a run that circles a target it cannot reach makes passes "
+            "thousands of px long. Fed residuals, the incremental learners settle at about half the correction "
+            "(the last column); whether that shows in the passes depends on how large the robot's drift is "
+            "against the other errors of the run."]
 
     durations = res.duration_s / 60
     out += ["", "## Calibration drift (Fig. 6.6)", "",
