@@ -51,13 +51,17 @@ def loop_run(name: str, params: dict, eps: np.ndarray, closed: bool = False, raw
     return c
 
 
-def loop_study(reps: int, seed: int) -> dict[str, np.ndarray]:
+def loop_study(reps: int, seed: int, per_step: bool = False) -> dict[str, np.ndarray]:
     """Every experiment of the study, one repetition at a time, each drawing its own noise.
 
-    Returns the final corrections per experiment, shaped like the vectorised study's.
+    ``per_step``: draw ε inside the step loop, as Algorithm 1 is written (the *literal*
+    loop); otherwise each repetition draws its ``(n_steps, 2)`` disturbances at once (the
+    *tuned* loop).  Returns the final corrections per experiment, shaped like the study's.
     """
     def draws(model, n_steps: int, rng: np.random.Generator) -> np.ndarray:
-        return model.sample(rng, n_steps)  # one repetition's disturbances, (n_steps, 2)
+        if per_step:
+            return np.array([model.sample_steps(rng, 1)[0] for _ in range(n_steps)])
+        return model.sample_steps(rng, n_steps)  # one repetition's disturbances, (n_steps, 2)
 
     def grid(models, n_steps, experiment, name, params, closed=False, raw=True):
         finals = []
@@ -79,8 +83,8 @@ def loop_study(reps: int, seed: int) -> dict[str, np.ndarray]:
     n_env = S.SEGMENT_STEPS * len(schedule.models)
     for label, name, params in S.ENVIRONMENT_LEARNERS:
         rng = np.random.default_rng([seed, S._EXP_ENVIRONMENT, 1])
-        out[f"environment/{label}"] = np.array([
-            loop_run(name, params, schedule.sample_steps(rng, n_env)) for _ in range(reps)])
+        out[f"environment/{label}"] = np.array([loop_run(name, params, draws(schedule, n_env, rng))
+                                                for _ in range(reps)])
     drifts = list(S.closed_loop_drifts())
     for label, name, params in S.CLOSED_LOOP_LEARNERS:
         for feed in ("raw", "residual"):
@@ -130,14 +134,16 @@ def main() -> None:
 
     t_vec, study = best_of(lambda: S.run_simulation_study(args.reps, args.seed), args.repeat)
     t_loop, loop = best_of(lambda: loop_study(args.reps, args.seed), max(1, args.repeat // 2))
+    t_literal, literal = best_of(lambda: loop_study(args.reps, args.seed, per_step=True), 1)
 
     check_same_computation(study, loop, args.reps, args.seed)
+    check_same_computation(study, literal, args.reps, args.seed)
 
     print(f"simulation study, {args.reps} repetitions (figures excluded), best of {args.repeat}:")
-    print(f"  vectorised (driftlab)      {t_vec * 1e3:9.1f} ms   target < 1000 ms")
-    print(f"  per-repetition Python loop {t_loop * 1e3:9.1f} ms   (baseline, same run)")
-    print(f"  speed-up                   {t_loop / t_vec:9.1f} x    target >= 30 x")
-
+    print(f"  vectorised (driftlab)                      {t_vec * 1e3:9.1f} ms   target < 1000 ms")
+    print(f"  literal loop (Algorithm 1, eps each step)  {t_literal * 1e3:9.1f} ms   {t_literal / t_vec:6.1f} x slower")
+    print(f"  tuned loop (eps per repetition, floats)    {t_loop * 1e3:9.1f} ms   {t_loop / t_vec:6.1f} x slower")
+    print("  target: >= 30 x faster than the plain per-repetition loop")
 
 if __name__ == "__main__":
     main()

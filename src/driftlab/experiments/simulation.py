@@ -102,11 +102,11 @@ class SimulationStudy:
 
 
 def _disturbances(models: list[NoiseModel], n_steps: int, reps: int, seed: int, experiment: int) -> np.ndarray:
-    """``(n_steps, len(models), reps, 2)``, each model from its own seeded generator."""
-    out = np.empty((n_steps, len(models), reps, 2))
+    """``(n_steps, len(models), reps, 2)`` (a view), each model from its own seeded generator."""
+    out = np.empty((len(models), n_steps, reps, 2))  # each model's draws contiguous, drawn in place
     for k, model in enumerate(models):
-        out[:, k] = model.sample_steps(np.random.default_rng([seed, experiment, k]), n_steps, (reps,))
-    return out
+        model.sample_steps(np.random.default_rng([seed, experiment, k]), n_steps, (reps,), out=out[k])
+    return out.transpose(1, 0, 2, 3)
 
 
 def _summary_columns(final: np.ndarray, mu: np.ndarray) -> list[dict[str, float]]:

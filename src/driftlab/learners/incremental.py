@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.signal import lfilter
 
 from driftlab.learners.base import Learner
 from driftlab.validate import check_fraction
@@ -49,9 +48,15 @@ class IncrementalAverage(Learner):
         self._correction += step
 
     def _update_sequence(self, errors: np.ndarray, feedback: float) -> np.ndarray:
-        """``μ_c(t) = a μ_c(t−1) + α x_t`` with ``a = 1 − α + α·feedback``: one linear filter."""
+        """``μ_c(t) = a μ_c(t−1) + α x_t`` with ``a = 1 − α + α·feedback``: a first-order linear
+        filter, two NumPy operations per step over the whole batch (faster here than
+        ``scipy.signal.lfilter``, which copies a strided batch)."""
         a = 1.0 - self.alpha + self.alpha * feedback
-        out = lfilter([self.alpha], [1.0, -a], errors, axis=0, zi=a * self._correction[None])[0]
+        out = np.multiply(errors, self.alpha)
+        previous = self._correction
+        for t in range(len(out)):
+            out[t] += a * previous
+            previous = out[t]
         if len(out):
             self._correction[...] = out[-1]
         return out

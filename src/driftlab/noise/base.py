@@ -33,10 +33,18 @@ class NoiseModel(ABC):
         """Draw ``shape + (2,)`` disturbances."""
 
     def sample_steps(
-        self, rng: np.random.Generator, n_steps: int, batch_shape: tuple[int, ...] = ()
+        self, rng: np.random.Generator, n_steps: int, batch_shape: tuple[int, ...] = (),
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Draw a run of ``n_steps`` disturbances per stream: ``(n_steps,) + batch_shape + (2,)``."""
-        return self.sample(rng, (n_steps, *batch_shape))
+        """Draw a run of ``n_steps`` disturbances per stream: ``(n_steps,) + batch_shape + (2,)``.
+
+        ``out``, if given, is filled and returned (the draws are the same as without it).
+        """
+        draws = self.sample(rng, (n_steps, *batch_shape))
+        if out is None:
+            return draws
+        out[...] = draws
+        return out
 
     def mean_at(self, steps: np.ndarray) -> np.ndarray:
         """Mean disturbance in effect at each step, shape ``steps.shape + (2,)``."""

@@ -50,7 +50,15 @@ class Gaussian(NoiseModel):
         return self._std.copy()
 
     def sample(self, rng: np.random.Generator, shape: int | tuple[int, ...] = ()) -> np.ndarray:
-        draws = rng.standard_normal(as_shape(shape) + (2,))
+        return self._scale(rng.standard_normal(as_shape(shape) + (2,)))
+
+    def sample_steps(self, rng: np.random.Generator, n_steps: int, batch_shape: tuple[int, ...] = (),
+                     out: np.ndarray | None = None) -> np.ndarray:
+        if out is None or not out.flags.c_contiguous:
+            return super().sample_steps(rng, n_steps, batch_shape, out)
+        return self._scale(rng.standard_normal(out=out))  # drawn in place: no copy
+
+    def _scale(self, draws: np.ndarray) -> np.ndarray:
         draws *= self._std
         draws += self._mean
         return draws

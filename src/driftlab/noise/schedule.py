@@ -50,9 +50,10 @@ class Schedule(NoiseModel):
         return self.models[0].sample(rng, as_shape(shape))
 
     def sample_steps(
-        self, rng: np.random.Generator, n_steps: int, batch_shape: tuple[int, ...] = ()
+        self, rng: np.random.Generator, n_steps: int, batch_shape: tuple[int, ...] = (),
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
-        out = np.empty((n_steps, *batch_shape, 2))
+        out = np.empty((n_steps, *batch_shape, 2)) if out is None else out
         segment = self.segment_of(np.arange(n_steps))
         for k, model in enumerate(self.models):
             steps = np.flatnonzero(segment == k)
