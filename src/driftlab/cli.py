@@ -170,6 +170,85 @@ def simulate(noise_specs: tuple[str, ...], change_every: int | None, learner: st
         click.echo(f"  {label:<12} ({v[0]:.3f}, {v[1]:.3f})")
 
 
+# -------------------------------------------------------------------------------- drive
+@cli.command()
+@click.option("--robots", "robots_file", type=click.Path(path_type=Path), default=None,
+              help="The robots file (TOML). Robots naming `virtual` run in the simulator under its rendered footage.")
+@click.option("--camera", default=None, help="Camera index, video file or image folder (real robots).")
+@click.option("--adapter", default=None,
+              help="spherov2 adapter for real robots: ble (default) or tcp://host:port (spherov2's relay).")
+@click.option("--learner", default="aia", show_default=True, help="default, atc, aia or iam.")
+@click.option("--floor", default="carpet", show_default=True, help="The floor (the learned model is kept per floor).")
+@click.option("--update-distance", "update_distance", type=float, default=50.0, show_default=True,
+              help="u: px travelled between two error samples.")
+@click.option("--radius", type=float, default=50.0, show_default=True, help="r: a target counts as reached within r px.")
+@click.option("--periodic-calibration", is_flag=True, help="Recalibrate every 6 samples at the trajectory's start.")
+@click.option("--minutes", type=float, default=60.0, show_default=True, help="Stop after this many minutes.")
+@click.option("--trajectory", "trajectory_file", default=None, help="A trajectory CSV (x_px,y_px targets).")
+@click.option("--feed", type=click.Choice(["raw", "residual"]), default="raw", show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of a virtual run.")
+@click.option("--realtime", is_flag=True, help="Pace a virtual run at the camera's frame rate.")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=None, help="The run directory.")
+@click.option("--resume", "resume_dir", type=click.Path(path_type=Path), default=None,
+              help="Continue the run in this directory with its learned state (--minutes more).")
+@click.option("--quiet", "-q", is_flag=True, help="No status lines.")
+def drive(robots_file: Path | None, camera: str | None, adapter: str | None, learner: str, floor: str, update_distance: float,
+          radius: float, periodic_calibration: bool, minutes: float, trajectory_file: str | None, feed: str,
+          seed: int, realtime: bool, out_dir: Path | None, resume_dir: Path | None, quiet: bool) -> None:
+    """Drive robots on the arena trajectory, learning each one's error online (thesis §6).
+
+    Calibrates each robot in turn, drives, learns, logs everything to RUN_DIR (log-*.mcap,
+    passes.csv, state.json) and keeps each robot's learned model for the next run.
+    """
+    from driftlab.learners import make_learner
+    from driftlab.live.drive import DriveConfig, resume_config, run_drive
+    from driftlab.robot.params import get_surface
+
+    if resume_dir is not None:
+        cfg = resume_config(resume_dir, minutes=minutes)
+    else:
+        if robots_file is None or out_dir is None:
+            raise DriftlabError("drive needs --robots FILE and --out RUN_DIR (or --resume RUN_DIR)")
+        make_learner(learner)
+        get_surface(floor)
+        cfg = DriveConfig(robots_file=str(robots_file), out_dir=str(out_dir), learner=learner, floor=floor,
+                          camera=camera, update_distance_px=update_distance, radius_px=radius,
+                          periodic_calibration=periodic_calibration, minutes=minutes,
+                          trajectory_file=trajectory_file, seed=seed, realtime=realtime, feed=feed,
+                          adapter=adapter)
+    status = None
+    if not quiet:
+        from rich.console import Console
+        from rich.live import Live
+        from rich.text import Text
+
+        console = Console(stderr=True)
+        if console.is_terminal and not os.environ.get("CI"):
+            live = Live(console=console, refresh_per_second=4)
+            live.start()
+            status = lambda lines: live.update(Text("\n".join(lines)))  # noqa: E731
+    try:
+        result = run_drive(cfg, resume=resume_dir is not None, on_status=status)
+    finally:
+        if status is not None:
+            live.stop()
+    if not quiet:
+        for name, n, p, c in zip(result.robots, result.samples, result.passes, result.correction_px):
+            click.echo(f"{name}: {n} samples, {p} passes, correction ({c[0]:+.2f}, {c[1]:+.2f}) px")
+        click.echo(f"stopped by {result.stopped_by} after {result.elapsed_s / 60:.1f} min; run in {cfg.out_dir}")
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.option("--no-figures", is_flag=True)
+def report(run_dir: Path, no_figures: bool) -> None:
+    """The thesis's measures and figures from a run directory (real or virtual): report.md, summary.csv."""
+    from driftlab.live.report import report_run
+
+    table = report_run(run_dir, figures=not no_figures)
+    click.echo(table.to_markdown())
+
+
 # -------------------------------------------------------------------------------- track
 @cli.command()
 @click.argument("source")

@@ -1,0 +1,180 @@
+"""The live loop on virtual robots: rendered footage, OpenCV tracking, the controller, the logs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from driftlab.arena.trajectory import default_trajectory
+from driftlab.errors import DriftlabError
+from driftlab.experiments.arena import PASS_COLUMNS
+from driftlab.live.drive import DriveConfig, run_drive
+from driftlab.live.models import ModelStore
+from driftlab.live.runlog import read_run_log
+from driftlab.live.world import VirtualWorld
+from driftlab.robots_file import load_robots_file
+
+ROBOTS = """
+[[robot]]
+name = "GPR"
+colour = "#00ff00"
+virtual = "GPR"
+
+[[robot]]
+name = "WBR"
+colour = "#ff0000"
+virtual = "WBR"
+"""
+
+
+@pytest.fixture
+def robots(tmp_path):
+    path = tmp_path / "robots.toml"
+    path.write_text(ROBOTS)
+    return path
+
+
+def config(tmp_path, robots, **kw):
+    return DriveConfig(robots_file=str(robots), out_dir=str(tmp_path / "run"), models_path=str(tmp_path / "m.sqlite"),
+                       **kw)
+
+
+def test_virtual_run_produces_passes_logs_and_models(tmp_path, robots):
+    result = run_drive(config(tmp_path, robots, minutes=2.0, learner="iam"))
+    run = tmp_path / "run"
+    assert result.stopped_by == "time" and (result.samples > 50).all() and (result.passes >= 3).all()
+    rows = list(csv.DictReader((run / "passes.csv").open()))
+    assert list(rows[0]) == PASS_COLUMNS and {r["robot"] for r in rows} == {"GPR", "WBR"}
+    assert all(250 < float(r["d_px"]) < 600 for r in rows)
+    counts = Counter(topic for topic, _ in read_run_log(run))
+    assert counts["/GPR/sample"] == result.samples[0] and counts["/WBR/pass"] >= result.passes[1] - 0
+    assert counts["/GPR/tracking"] == counts["/WBR/command"] > 1000
+    state = json.loads((run / "state.json").read_text())
+    assert state["samples"] == result.samples.tolist()
+    stored = ModelStore(tmp_path / "m.sqlite").get("GPR", "carpet")
+    assert stored.learner == "iam" and stored.samples == result.samples[0]
+    # the next run of GPR on carpet starts from the learned model
+    again = run_drive(replace_out(config(tmp_path, robots, minutes=0.2, learner="iam"), tmp_path / "run2"))
+    assert again.samples[0] > result.samples[0]
+
+
+def replace_out(cfg, out):
+    from dataclasses import replace
+
+    return replace(cfg, out_dir=str(out))
+
+
+class BlindWorld:
+    """The virtual world, with robot 0 unseen between two times."""
+
+    def __init__(self, inner, hide_from_s, hide_to_s):
+        self.inner, self.driver, self.hide = inner, inner.driver, (hide_from_s, hide_to_s)
+
+    def frames(self):
+        for t, p, status in self.inner.frames():
+            if self.hide[0] <= t < self.hide[1]:
+                p, status = p.copy(), np.array(status, dtype=object)
+                p[0], status[0] = np.nan, "lost"
+            yield t, p, status
+
+
+def test_lost_track_stops_the_robot_within_the_timeout(tmp_path, robots):
+    specs = load_robots_file(robots)
+    inner = VirtualWorld(specs, "carpet", default_trajectory(), seed=1)
+    run_drive(config(tmp_path, robots, minutes=0.6), world=BlindWorld(inner, 20.0, 25.0))
+    commands = [(m["t"], m["speed"]) for topic, m in read_run_log(tmp_path / "run") if topic == "/GPR/command"]
+    moving_before = [s for t, s in commands if 15.0 <= t < 20.0]
+    stopped = [s for t, s in commands if 20.6 + 1 / 15 <= t < 25.0]
+    assert max(moving_before) > 0 and stopped and max(stopped) == 0.0
+
+
+def test_a_crash_stops_every_robot(tmp_path, robots):
+    specs = load_robots_file(robots)
+    world = VirtualWorld(specs, "carpet", default_trajectory(), seed=2)
+    calls = []
+
+    def crash(lines):
+        calls.append(lines)
+        if len(calls) > 40:
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        run_drive(config(tmp_path, robots, minutes=5.0), on_status=crash, world=world)
+    assert world.driver.closed
+    for _ in range(60):  # a second of simulated time: stopped robots come to rest
+        world.model.step(1 / 15)
+    assert not world.model.moving.any()
+    events = [m for topic, m in read_run_log(tmp_path / "run") if topic == "/run/event"]
+    assert events[-1]["event"] == "stop"
+
+
+def test_bad_input(tmp_path, robots):
+    with pytest.raises(DriftlabError, match="cannot read"):
+        run_drive(config(tmp_path, tmp_path / "missing.toml"))
+    with pytest.raises(DriftlabError, match="drop --camera"):
+        run_drive(config(tmp_path, robots, camera="0"))
+    bad = tmp_path / "traj.csv"
+    bad.write_text("x_px,y_px\n1,2\n")
+    with pytest.raises(DriftlabError, match="traj.csv"):
+        run_drive(config(tmp_path, robots, trajectory_file=str(bad)))
+    assert not (tmp_path / "run" / "state.json").exists()
+
+
+def cli(*args, home):
+    return subprocess.Popen([sys.executable, "-m", "driftlab", "drive", *args, "--quiet"],
+                            env={**os.environ, "DRIFTLAB_HOME": str(home)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_samples(run, at_least, timeout_s=120):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            state = json.loads((run / "state.json").read_text())
+            if sum(state["samples"]) >= at_least and sum(state["passes"]) >= 2:
+                return state
+        except (OSError, json.JSONDecodeError):
+            pass
+        time.sleep(0.2)
+    raise AssertionError("the run produced no samples in time")
+
+
+def test_sigkill_keeps_completed_samples_and_resume_continues(tmp_path, robots):
+    run = tmp_path / "run"
+    proc = cli("--robots", str(robots), "--out", str(run), "--minutes", "30", home=tmp_path)
+    try:
+        wait_for_samples(run, 60)
+    finally:
+        proc.kill()
+        proc.wait()
+    state = json.loads((run / "state.json").read_text())  # whole: written atomically
+    logged = sum(1 for topic, _ in read_run_log(run) if topic.endswith("/sample"))
+    assert logged >= sum(state["samples"]) > 0
+    rows = list(csv.DictReader((run / "passes.csv").open()))
+    assert all(r["duration_s"] for r in rows) and len(rows) <= sum(state["passes"])
+    resumed = cli("--resume", str(run), "--minutes", "0.3", home=tmp_path)
+    assert resumed.wait(timeout=120) == 0, resumed.stderr.read()
+    after = json.loads((run / "state.json").read_text())
+    assert all(a > b for a, b in zip(after["samples"], state["samples"]))
+    assert after["elapsed_s"] > state["elapsed_s"]
+    assert len(list(run.glob("log-*.mcap"))) == 2
+
+
+def test_sigterm_stops_the_run_cleanly(tmp_path, robots):
+    run = tmp_path / "run"
+    proc = cli("--robots", str(robots), "--out", str(run), "--minutes", "30", home=tmp_path)
+    wait_for_samples(run, 10)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 0
+    events = [m for topic, m in read_run_log(run) if topic == "/run/event"]
+    assert events[-1]["event"] == "stop" and events[-1]["reason"] == "SIGTERM"
+    assert ModelStore(tmp_path / "models.sqlite").get("GPR", "carpet") is not None
