@@ -22,7 +22,8 @@ state; the control loop only updates that state and returns:
   sent after it (stop has priority, and is never dropped);
 - a reset of the heading supersedes an unsent roll (its heading referred to the old frame) and
   sets the wanted heading to 0, so the robot holds its direction;
-- LED settings are kept per LED, newest wins;
+- LED settings are kept per LED, newest wins, and go before a pending roll (a control loop
+  posts a roll every frame, which would otherwise starve them);
 - every ``probe_interval_s`` the battery state is read (the link's keep-alive).
 
 The sender sends in this order: stop, heading reset, battery probe (when due), roll, main LED,
@@ -337,15 +338,17 @@ class _RobotLink:
         if time.monotonic() >= self._next_probe:
             self._next_probe = time.monotonic() + self._settings.probe_interval_s
             return _Job("probe", read_battery_charged)
-        if self._roll_pending:
-            self._roll_pending = False
-            return _Job("roll", lambda toy: ToyUtil.roll_start(toy, heading, speed))
+        # LEDs before rolls: a control loop posts a roll every frame, so a roll is nearly always
+        # pending and would starve the (rare) LED changes.
         if self._main_pending and self._main_led is not None:
             self._main_pending, (r, g, b) = False, self._main_led
             return _Job("main_led", lambda toy: ToyUtil.set_main_led(toy, r, g, b, False))
         if self._back_pending and self._back_led is not None:
             self._back_pending, brightness = False, self._back_led
             return _Job("back_led", lambda toy: ToyUtil.set_back_led_brightness(toy, brightness))
+        if self._roll_pending:
+            self._roll_pending = False
+            return _Job("roll", lambda toy: ToyUtil.roll_start(toy, heading, speed))
         return None
 
 
