@@ -21,17 +21,8 @@ from driftlab.drivers.virtual_sphero import VirtualSphero, VirtualSpheroFleet
 from driftlab.errors import DriftlabError
 from driftlab.robot.model import SpheroModel
 from driftlab.robot.params import RobotParams, Surface
+from waiting import WAIT_S, wait_until
 
-WAIT_S = 15.0  # generous bound for anything asynchronous, only to avoid hangs
-
-
-def wait_until(condition, timeout_s: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 def model(n: int = 2, **kwargs) -> SpheroModel:

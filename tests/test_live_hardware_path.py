@@ -11,7 +11,6 @@ import time
 import numpy as np
 import pytest
 
-from driftlab.arena.trajectory import default_trajectory
 from driftlab.camera import CameraModel
 from driftlab.camera.render import FootageRenderer
 from driftlab.drivers.spherov2_driver import Spherov2Driver

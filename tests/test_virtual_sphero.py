@@ -49,18 +49,9 @@ from driftlab.errors import DriftlabError
 from driftlab.robot.fleet import get_floor, get_robot
 from driftlab.robot.model import SPEED_CM_S_PER_UNIT, SpheroModel
 from driftlab.robot.params import RobotParams, Surface
+from waiting import WAIT_S, wait_until
 
-WAIT_S = 10.0  # generous bound for anything asynchronous, only to avoid hangs
 COMMAND = int(Flags.REQUESTS_RESPONSE | Flags.IS_ACTIVITY)
-
-
-def wait_until(condition, timeout_s: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 def perfect_fleet(n: int = 1, **kwargs) -> VirtualSpheroFleet:

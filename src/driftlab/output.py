@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -66,3 +66,21 @@ def write_text_atomic(path: str | Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_results(out_dir: str | Path, tables: Mapping[str, object],
+                  render_report: Callable[[dict[str, str] | None], str],
+                  draw_figures: Callable[[Path], dict[str, str]] | None = None,
+                  on_stage: Callable[[str], None] | None = None) -> Path:
+    """Write an experiment's results into ``out_dir``, all or nothing: ``<name>.csv`` for each
+    table (anything with ``to_csv()``), ``figures/`` if ``draw_figures`` is given (it returns
+    {figure key: file name}), and ``report.md`` rendered with those figure names (or None)."""
+    with staged_directory(out_dir) as tmp:
+        for name, table in tables.items():
+            (tmp / f"{name}.csv").write_text(table.to_csv(), encoding="utf-8")
+        names = None
+        if draw_figures is not None:
+            (on_stage or (lambda _: None))("figures")
+            names = draw_figures(tmp / "figures")
+        (tmp / "report.md").write_text(render_report(names), encoding="utf-8")
+    return Path(out_dir)

@@ -25,9 +25,9 @@ import numpy as np
 from driftlab.arena.metrics import PassMetrics, metrics_of
 from driftlab.errors import DriftlabError
 from driftlab.experiments.arena_sim import ArenaResult, ArenaRun, simulate_arena
-from driftlab.output import staged_directory
+from driftlab.output import write_results
 from driftlab.robot.fleet import FLEET, get_floor, get_robot
-from driftlab.robot.straight_drive import DRIVE_DURATION_S, straight_drive
+from driftlab.robot.straight_drive import straight_drive
 from driftlab.tables import Table
 from driftlab.validate import check_int
 
@@ -153,14 +153,10 @@ def reproduce_arena(out_dir: str | Path, *, grid: str = "thesis", seed: int = 0,
 
     pairs(grid)  # validate before the long work
     study = run_arena_study(grid, seed, max_minutes=max_minutes, on_stage=on_stage)
-    with staged_directory(out_dir) as tmp:
-        for name, table in (("motion_analysis", study.motion), ("arena", study.arena), ("passes", study.passes)):
-            (tmp / f"{name}.csv").write_text(table.to_csv(), encoding="utf-8")
-        names = None
-        if figures:
-            from driftlab.reports.arena_figures import write_arena_figures
+    draw = None
+    if figures:
+        from driftlab.reports.arena_figures import write_arena_figures
 
-            (on_stage or (lambda _: None))("figures")
-            names = write_arena_figures(study, tmp / "figures")
-        (tmp / "report.md").write_text(render_arena_report(study, names), encoding="utf-8")
-    return Path(out_dir)
+        draw = lambda folder: write_arena_figures(study, folder)  # noqa: E731
+    tables = {"motion_analysis": study.motion, "arena": study.arena, "passes": study.passes}
+    return write_results(out_dir, tables, lambda names: render_arena_report(study, names), draw, on_stage)

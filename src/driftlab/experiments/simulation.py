@@ -22,7 +22,7 @@ import numpy as np
 
 from driftlab.learners import make_learner
 from driftlab.noise import Gaussian, NoiseModel, Schedule, get_preset
-from driftlab.output import staged_directory
+from driftlab.output import write_results
 from driftlab.sim import PointMassRun, run_point_mass
 from driftlab.stats import summarize_corrections
 from driftlab.tables import Table
@@ -256,7 +256,7 @@ def reproduce_simulation(out_dir: str | Path, *, reps: int = 100, seed: int = 0,
     """Run the whole study and write its CSV files, ``report.md`` and ``figures/`` into ``out_dir``.
 
     This is ``driftlab reproduce simulation``.  Nothing is written unless everything
-    succeeds (see :func:`driftlab.output.staged_directory`).
+    succeeds (see :func:`driftlab.output.write_results`).
 
     Returns:
         ``out_dir`` as a :class:`~pathlib.Path`.
@@ -264,14 +264,9 @@ def reproduce_simulation(out_dir: str | Path, *, reps: int = 100, seed: int = 0,
     from driftlab.reports.simulation_report import render_report
 
     study = run_simulation_study(reps, seed, on_stage)
-    with staged_directory(out_dir) as tmp:
-        for stem, table in study.tables().items():
-            (tmp / f"{stem}.csv").write_text(table.to_csv(), encoding="utf-8")
-        names = None
-        if figures:
-            from driftlab.reports.simulation_figures import write_figures
+    draw = None
+    if figures:
+        from driftlab.reports.simulation_figures import write_figures
 
-            (on_stage or (lambda _: None))("figures")
-            names = write_figures(study, tmp / "figures")
-        (tmp / "report.md").write_text(render_report(study, names), encoding="utf-8")
-    return Path(out_dir)
+        draw = lambda folder: write_figures(study, folder)  # noqa: E731
+    return write_results(out_dir, study.tables(), lambda names: render_report(study, names), draw, on_stage)

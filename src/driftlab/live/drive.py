@@ -25,7 +25,6 @@ from __future__ import annotations
 import csv
 import json
 import signal
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path

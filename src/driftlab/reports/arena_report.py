@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from driftlab.experiments.arena import LEARNERS, MOTION_SETTINGS, SETTINGS, ArenaStudy, pairs
+from driftlab.experiments.arena import LEARNERS, SETTINGS, ArenaStudy, pairs
 from driftlab.reports.simulation_report import pair
 from driftlab.robot.straight_drive import TABLE_4_3
 
