@@ -249,6 +249,32 @@ def report(run_dir: Path, no_figures: bool) -> None:
     click.echo(table.to_markdown())
 
 
+# ---------------------------------------------------------------------------------- ros
+@cli.command("ros")
+@click.option("--robots", default="GPR,WBR", show_default=True, help="Fleet robots to simulate, comma-separated.")
+@click.option("--floor", default="carpet", show_default=True)
+@click.option("--learner", default="aia", show_default=True)
+@click.option("--minutes", type=float, default=None, help="Stop after this many minutes (default: Ctrl-C).")
+@click.option("--time-scale", type=float, default=1.0, show_default=True, help="Simulated seconds per wall second.")
+@click.option("--model-dir", type=click.Path(path_type=Path), default=None,
+              help="Where the learners (models.sqlite) and passes.csv are kept (default $ROS_HOME/driftlab).")
+def ros_cmd(robots: str, floor: str, learner: str, minutes: float | None, time_scale: float,
+            model_dir: Path | None) -> None:
+    """Run the thesis's ROS 1 node graph (tracking, sphero_main, sphero_calc, sim_sphero) with simulated robots.
+
+    Uses the master at $ROS_MASTER_URI, or starts one. Needs Debian's ROS 1 packages:
+    sudo bash tools/install-ros.sh
+    """
+    from driftlab.ros import run_graph
+
+    if minutes is not None and not minutes > 0:
+        raise DriftlabError(f"--minutes must be > 0, got {minutes!r}")
+    options = {"time_scale": time_scale} | ({"model_dir": model_dir} if model_dir else {})
+    out = run_graph([r.strip() for r in robots.split(",") if r.strip()], floor, learner,
+                    duration_s=None if minutes is None else minutes * 60, **options)
+    click.echo(f"stopped; learners and passes in {out}")
+
+
 # -------------------------------------------------------------------------------- track
 @cli.command()
 @click.argument("source")

@@ -2,7 +2,7 @@
 
 A local SQLite database (default ``$DRIFTLAB_HOME/models.sqlite``, ``DRIFTLAB_HOME``
 defaulting to ``~/.local/share/driftlab``).  Every write is one transaction, so a model is
-stored whole or not at all; the state is the learner's :meth:`~driftlab.learners.Learner.to_dict`
+stored whole or not at all, and one store may be used from several threads (ROS callbacks); the state is the learner's :meth:`~driftlab.learners.Learner.to_dict`
 as JSON, for one robot (batch shape ``(1,)``).
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
+import threading
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -62,34 +63,36 @@ class ModelStore:
         self.path = Path(path) if path is not None else default_store_path()
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(self.path)
+            self._db = sqlite3.connect(self.path, check_same_thread=False)
             self._db.execute(SCHEMA)
             self._db.commit()
         except (OSError, sqlite3.Error) as exc:
             raise DriftlabError(f"cannot open the model store {self.path}: {exc}") from None
+        self._lock = threading.Lock()
 
     def save(self, robot: str, floor: str, learner: Learner) -> None:
         """Store ``learner`` (one robot's, batch shape ``(1,)``) as the model of ``robot`` on ``floor``."""
         c = learner.correction.reshape(-1, 2)[0]
         row = (robot, floor, learner.name, int(learner.count.sum()), float(c[0]), float(c[1]),
                json.dumps(learner.to_dict()), datetime.now(timezone.utc).isoformat(timespec="seconds"))
-        with self._db:
+        with self._lock, self._db:
             self._db.execute("INSERT OR REPLACE INTO models VALUES (?, ?, ?, ?, ?, ?, ?, ?)", row)
 
     def get(self, robot: str, floor: str) -> StoredModel | None:
-        cur = self._db.execute("SELECT robot, floor, learner, samples, correction_x, correction_y, updated, state "
-                               "FROM models WHERE robot = ? AND floor = ?", (robot, floor))
-        row = cur.fetchone()
+        with self._lock:
+            row = self._db.execute("SELECT robot, floor, learner, samples, correction_x, correction_y, updated, "
+                                   "state FROM models WHERE robot = ? AND floor = ?", (robot, floor)).fetchone()
         return None if row is None else self._model(row)
 
     def list(self) -> list[StoredModel]:
-        cur = self._db.execute("SELECT robot, floor, learner, samples, correction_x, correction_y, updated, state "
-                               "FROM models ORDER BY robot, floor")
-        return [self._model(row) for row in cur.fetchall()]
+        with self._lock:
+            rows = self._db.execute("SELECT robot, floor, learner, samples, correction_x, correction_y, updated, "
+                                    "state FROM models ORDER BY robot, floor").fetchall()
+        return [self._model(row) for row in rows]
 
     def delete(self, robot: str, floor: str | None = None) -> int:
         """Delete a robot's model on ``floor`` (or on every floor); return how many were deleted."""
-        with self._db:
+        with self._lock, self._db:
             if floor is None:
                 cur = self._db.execute("DELETE FROM models WHERE robot = ?", (robot,))
             else:

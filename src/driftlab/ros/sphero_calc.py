@@ -1,0 +1,220 @@
+"""The ``sphero_calc`` node (thesis §6.1.1): the controller and the learners.
+
+A thin shell over :class:`driftlab.controller.Controller`.  It waits for the targets on
+``/trajectory``, then, for every position on ``/<ns>/position``, updates the controller with
+that robot's detection and publishes the robot's forward vector on ``/<ns>/cmd_vel`` — one
+command per position, so a robot the camera has lost gets none and the driver's
+``cmd_vel`` timeout stops it.  Each robot has its own learner (a
+:class:`~driftlab.learners.bank.LearnerBank` of one learner per robot).
+
+After every error sample the robot's learner is saved, and after every completed pass
+(thesis §6.2, :func:`driftlab.arena.detect_passes`) the run's passes, through
+:mod:`driftlab.ros.store`, *before* anything about them is published: a sample that was
+published is on disk, whenever the node is killed.  On shutdown (SIGINT, the master gone)
+it first commands every robot to stop.
+
+Parameters (private, ``~name``), with the thesis's defaults (Table 6.1):
+
+- ``update_distance`` (u, 50 px), ``radius`` (r, 50 px), ``min_speed`` (10), ``max_speed``
+  (60), and every other field of :class:`~driftlab.controller.ControllerParams` by its name
+  (``periodic_calibration``, ``feed``, ``lost_timeout_s``, …);
+- ``learner`` (``atc``; or ``default``, ``aia``, ``iam``), ``alpha`` and ``training_size``
+  (the learner's own defaults when unset: α 0.5 / 0.1, |M| 30);
+- ``model_dir`` (``$ROS_HOME/driftlab``): where learners and ``passes.csv`` are kept;
+  ``resume`` (true): start from a robot's saved learner on this floor, if there is one.
+
+Global: ``/robots``, ``/floor`` (the saved learners are per floor), ``/m1_px``, ``/m2_px``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rospkg
+import rospy
+from geometry_msgs.msg import PointStamped, PoseArray, Twist, Vector3Stamped
+
+from driftlab.arena import Passes, Track, Trajectory, detect_passes
+from driftlab.controller import Controller, ControllerParams
+from driftlab.errors import DriftlabError
+from driftlab.geometry import norm
+from driftlab.learners import Learner, make_learner
+from driftlab.learners.bank import LearnerBank
+from driftlab.ros import node, store
+from driftlab.ros.interface import (
+    TRAJECTORY_TOPIC,
+    position_from_msg,
+    position_msg,
+    targets_from_msg,
+    topic,
+    twist_from_command,
+    vector_msg,
+)
+
+#: ROS parameter names of the ControllerParams fields that the thesis names differently.
+ROS_NAMES = {"update_distance_px": "update_distance", "radius_px": "radius"}
+#: Time given to the stop commands to leave before the node goes down, s (wall clock).
+STOP_FLUSH_S = 0.2
+
+
+def controller_params() -> ControllerParams:
+    """The controller's parameters from ``~update_distance``, ``~radius``, ``~<field>``."""
+    values = {}
+    for field in dataclasses.fields(ControllerParams):
+        name = "~" + ROS_NAMES.get(field.name, field.name)
+        if rospy.has_param(name):
+            values[field.name] = rospy.get_param(name)
+    return ControllerParams(**values)
+
+
+class _PassLog:
+    """One robot's passes, found as its track grows.
+
+    Only the track since the end of the last pass is kept: a pass starts at the last sample
+    inside one measurement region and ends at the first inside the other (thesis §6.2), so the
+    next pass lies wholly after the last one's end, and detecting it there finds what
+    detection on the whole track would.
+    """
+
+    def __init__(self) -> None:
+        self.passes: list[Passes] = []
+        self.count = 0
+        self._time_s: list[float] = []
+        self._xy: list[tuple[float, float]] = []
+
+    def add(self, time_s: float, x_px: float, y_px: float, trajectory: Trajectory, radius_px: float) -> bool:
+        """Append a sample; True when it completed a pass."""
+        self._time_s.append(time_s)
+        self._xy.append((x_px, y_px))
+        xy = np.array((x_px, y_px))
+        if min(norm(xy - trajectory.m1_px), norm(xy - trajectory.m2_px)) > radius_px:
+            return False  # a pass can only end inside a measurement region
+        found = detect_passes(Track(self._time_s, self._xy), trajectory, radius_px)
+        if not len(found):
+            return False
+        self.passes.append(dataclasses.replace(found, index=found.index + self.count))
+        self.count += len(found)
+        end = int(found.end_sample[-1])
+        del self._time_s[:end], self._xy[:end]
+        return True
+
+
+class SpheroCalc:
+    def __init__(self) -> None:
+        self.robots = node.robots()
+        self.floor = node.floor()
+        self.params = controller_params()
+        self.m1_px, self.m2_px = node.measurement_points()
+        self.model_dir = Path(node.param("~model_dir", os.path.join(rospkg.get_ros_home(), "driftlab")))
+        self.model_dir.mkdir(parents=True, exist_ok=True)
+        self.bank = LearnerBank(self._learners(), np.arange(len(self.robots)))
+        self.controller: Controller | None = None
+        self._trajectory: Trajectory | None = None
+        self._lock = threading.Lock()
+        self._stopped = False
+        self._last_stamp = [rospy.Time()] * len(self.robots)
+        self._target = [None] * len(self.robots)
+        self._passes = [_PassLog() for _ in self.robots]
+
+        def publishers(name: str, kind: type, latch: bool = False) -> list[rospy.Publisher]:
+            return [rospy.Publisher(topic(r, name), kind, queue_size=10, latch=latch) for r in self.robots]
+
+        self._cmd_vel = publishers("cmd_vel", Twist)
+        self._target_pub = publishers("target", PointStamped, latch=True)
+        self._raw_pub = publishers("raw_error", Vector3Stamped)
+        self._residual_pub = publishers("residual_error", Vector3Stamped)
+        self._correction_pub = publishers("correction", Vector3Stamped)
+        rospy.on_shutdown(self._stop_robots)
+        rospy.Subscriber(TRAJECTORY_TOPIC, PoseArray, self._on_trajectory, queue_size=1)
+        for i, robot in enumerate(self.robots):
+            rospy.Subscriber(topic(robot, "position"), PointStamped, self._on_position, callback_args=i,
+                             queue_size=100)
+
+    def _learners(self) -> list[Learner]:
+        """One learner per robot: its saved one (``~resume``) or a fresh one."""
+        name = str(node.param("~learner", "atc"))
+        options = {k: node.param(f"~{k}", None) for k in ("alpha", "training_size")}
+        options = {k: v for k, v in options.items() if v is not None}
+        resume = bool(node.param("~resume", True))
+        learners = []
+        for robot in self.robots:
+            learner = make_learner(name, **options)
+            if resume:
+                learner = store.load_learner(self.model_dir, robot, self.floor, learner)
+            if learner.batch_shape is None:
+                learner.reset(1)
+            elif learner.batch_shape != (1,):
+                raise DriftlabError(f"the saved learner of {robot} holds {learner.batch_shape} streams, not (1,)")
+            learners.append(learner)
+        summary = ", ".join(f"{r} {learner!r} ({int(learner.count[0])} samples)"
+                            for r, learner in zip(self.robots, learners))
+        rospy.loginfo(f"learners: {summary}")
+        return learners
+
+    def _on_trajectory(self, msg: PoseArray) -> None:
+        try:
+            targets = targets_from_msg(msg)
+            trajectory = Trajectory(targets, targets, targets, self.m1_px, self.m2_px)
+            detect_passes(Track([0.0], [self.m1_px]), trajectory, self.params.radius_px)  # checks r against m1–m2
+        except DriftlabError as error:
+            node.reject(TRAJECTORY_TOPIC, error)
+            return
+        with self._lock:
+            self.controller = Controller(self.params, trajectory, self.bank, len(self.robots))
+            self._trajectory = trajectory
+        rospy.loginfo(f"driving {len(targets)} targets")
+
+    def _on_position(self, msg: PointStamped, i: int) -> None:
+        source = topic(self.robots[i], "position")
+        try:
+            stamp, x_px, y_px = position_from_msg(msg)
+            with self._lock:
+                if stamp <= self._last_stamp[i]:
+                    raise DriftlabError(f"position at {stamp.to_sec():.3f} s is not after the previous one")
+                if self.controller is not None and not self._stopped:
+                    self._last_stamp[i] = stamp
+                    self._control(i, stamp, x_px, y_px)
+        except DriftlabError as error:
+            node.reject(source, error)
+
+    def _control(self, i: int, stamp: rospy.Time, x_px: float, y_px: float) -> None:
+        n = len(self.robots)
+        time_s = stamp.to_sec()
+        positions = np.full((n, 2), np.nan)
+        positions[i] = x_px, y_px
+        valid = np.arange(n) == i
+        step = self.controller.update(time_s, positions, valid)
+        self._cmd_vel[i].publish(twist_from_command(float(step.heading_deg_cw[i]), float(step.speed[i])))
+
+        target = tuple(self.controller.targets_px[i])
+        if target != self._target[i]:
+            self._target[i] = target
+            self._target_pub[i].publish(position_msg(stamp, *target))
+
+        passed = self._passes[i].add(time_s, x_px, y_px, self._trajectory, self.params.radius_px)
+        sampled = bool(step.sampled[i])
+        if sampled or passed:
+            robot = self.robots[i]
+            store.save(self.model_dir, self.floor, {robot: self.bank.learners[i]} if sampled else {},
+                       {r: log.passes for r, log in zip(self.robots, self._passes)} if passed else None)
+        if sampled:
+            self._raw_pub[i].publish(vector_msg(stamp, *step.raw_error_px[i]))
+            self._residual_pub[i].publish(vector_msg(stamp, *step.residual_error_px[i]))
+            self._correction_pub[i].publish(vector_msg(stamp, *step.correction_px[i]))
+
+    def _stop_robots(self) -> None:
+        """Command every robot to stop, before the node goes down."""
+        with self._lock:
+            self._stopped = True
+            for publisher in self._cmd_vel:
+                publisher.publish(Twist())
+        time.sleep(STOP_FLUSH_S)
+
+
+def main() -> None:
+    node.run_node("sphero_calc", SpheroCalc)

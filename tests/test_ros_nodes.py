@@ -1,0 +1,494 @@
+"""driftlab's ROS nodes: the driver contract, the store, and the graph on a real ROS master
+(Debian's rosmaster) with simulated Spheros.
+
+Needs ROS 1 (``sudo bash tools/install-ros.sh``); without it these tests fail, unless
+``DRIFTLAB_SKIP_ROS=1`` is set.  Each test starts its own master on a free port.
+
+Topics are watched by a *probe*: this file run as a script (``python test_ros_nodes.py probe
+TOPIC=TYPE …``) in a subprocess, printing every message as a JSON line, which the tests read.
+``… publish MESSAGES COUNT`` publishes messages (a JSON list of ``[topic, type, fields]``) the
+way a foreign node would.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from waiting import wait_until
+
+from driftlab.arena import Passes, Track, default_trajectory, detect_passes
+from driftlab.errors import DriftlabError
+from driftlab.learners import learner_from_dict, make_learner
+
+WAIT_S = 120.0  # a safety net against a hung graph (tens of simulated seconds), not a speed limit
+TIME_SCALE = 4.0
+WARN = 4  # rosgraph_msgs/Log level
+
+
+
+def saved_model(models, robot, floor):
+    """The learner ``sphero_calc`` saved for ``robot`` on ``floor`` (the CLI's model store)."""
+    from driftlab.live.models import ModelStore
+
+    stored = ModelStore(models / "models.sqlite").get(robot, floor)
+    assert stored is not None, f"no model of {robot} on {floor} in {models}"
+    return stored.state
+
+def _ros():
+    try:
+        import driftlab.ros
+    except DriftlabError as error:
+        if os.environ.get("DRIFTLAB_SKIP_ROS") == "1":
+            pytest.skip(f"DRIFTLAB_SKIP_ROS=1: {error}")
+        pytest.fail(f"{error} (or set DRIFTLAB_SKIP_ROS=1 to skip the ROS tests)", pytrace=False)
+    return driftlab.ros
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Master:
+    uri: str
+    process: subprocess.Popen
+
+
+@pytest.fixture
+def master(tmp_path, monkeypatch):
+    """A real ROS master on a free port; ROS_MASTER_URI and ROS_HOME point the subprocesses at it."""
+    ros = _ros()
+    uri = f"http://127.0.0.1:{_free_port()}"
+    monkeypatch.setenv("ROS_MASTER_URI", uri)
+    monkeypatch.setenv("ROS_HOME", str(tmp_path / "ros_home"))
+    process = ros.start_master(uri, tmp_path / "rosmaster.log")
+    yield Master(uri, process)
+    ros.launch.stop_process(process)
+
+
+class Probe:
+    """Watches topics from a subprocess node; ``messages(topic)`` are the ``data`` dicts so far."""
+
+    def __init__(self, topics: dict[str, str]) -> None:
+        args = [f"{name}={kind}" for name, kind in topics.items()]
+        self._process = subprocess.Popen([sys.executable, __file__, "probe", *args], stdout=subprocess.PIPE,
+                                         text=True, env=dict(os.environ))
+        self._lines: list[dict] = []
+        self._ready = threading.Event()
+        threading.Thread(target=self._read, daemon=True).start()
+        assert self._ready.wait(WAIT_S), "the probe did not start"
+
+    def _read(self) -> None:
+        for line in self._process.stdout:
+            if line.strip() == "ready":
+                self._ready.set()
+            else:
+                self._lines.append(json.loads(line))
+
+    def messages(self, topic: str, publisher: str | None = None) -> list[dict]:
+        """The messages on ``topic`` so far (from the node ``publisher`` only, if given)."""
+        return [m["data"] for m in list(self._lines) if m["topic"] == topic and publisher in (None, m["from"])]
+
+    def stop(self) -> None:
+        self._process.send_signal(signal.SIGINT)
+        self._process.wait(30)
+
+
+def wait_for(condition, what: str) -> None:
+    assert wait_until(condition, WAIT_S), f"timed out waiting for {what}"
+
+
+def publish(*messages: tuple[str, str, dict], count: int = 3) -> None:
+    """Publish each ``(topic, type, fields)`` ``count`` times, 0.1 s apart, from a foreign node."""
+    subprocess.run([sys.executable, __file__, "publish", json.dumps(messages), str(count)],
+                   check=True, timeout=WAIT_S, env=dict(os.environ))
+
+
+def warnings(probe: Probe, node: str) -> list[str]:
+    return [m["msg"] for m in probe.messages("/rosout") if m["level"] == WARN and m["name"] == node]
+
+
+def xy(messages: list[dict]) -> np.ndarray:
+    return np.array([(m["point"]["x"], m["point"]["y"]) for m in messages]).reshape(-1, 2)
+
+
+def sim_track(probe: Probe, ns: str) -> tuple[np.ndarray, np.ndarray]:
+    """The simulated camera's frames of one robot: times (T,) and positions (T, 2)."""
+    poses = [m for m in probe.messages("/sim_sphero/pose") if m["header"]["frame_id"] == ns]
+    return np.array([m["header"]["stamp"] for m in poses]), xy(poses)
+
+
+def read_passes(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# -------------------------------------------------------------- without a master: the pieces
+
+def test_driftlab_ros_appends_debians_ros_packages_to_the_path_last():
+    ros = _ros()
+    code = ("import sys, driftlab\n"
+            f"assert {str(ros.DEBIAN_DIST_PACKAGES)!r} not in sys.path\n"
+            "import driftlab.ros, rospy\n"
+            "print(sys.path.index(str(driftlab.ros.DEBIAN_DIST_PACKAGES)) == len(sys.path) - 1, rospy.__file__)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["True", str(ros.DEBIAN_DIST_PACKAGES / "rospy" / "__init__.py")]
+
+
+@pytest.mark.parametrize("heading_deg_cw", [0, 1, 45, 90, 179, 180, 270, 359])
+@pytest.mark.parametrize("speed", [0.5, 25.5, 60.5, 255.0])
+def test_cmd_vel_round_trips_through_the_drivers_reading(heading_deg_cw, speed):
+    _ros()
+    from driftlab.ros.interface import command_from_twist, twist_from_command
+
+    # The driver truncates both to integers.
+    assert command_from_twist(twist_from_command(heading_deg_cw + 0.5, speed)) == (heading_deg_cw, int(speed))
+    assert command_from_twist(twist_from_command(heading_deg_cw, 0.0)) == (0, 0)  # a stop
+
+
+@pytest.mark.parametrize("x, y, message", [
+    (255.0, 1.0, "speed 255.002 is above 255"),
+    (float("nan"), 0.0, "is not finite"),
+    (0.0, float("inf"), "is not finite"),
+])
+def test_bad_cmd_vel_values_raise(x, y, message):
+    _ros()
+    from geometry_msgs.msg import Twist
+
+    from driftlab.ros.interface import command_from_twist
+
+    msg = Twist()
+    msg.linear.x, msg.linear.y = x, y
+    with pytest.raises(DriftlabError, match=message):
+        command_from_twist(msg)
+
+
+def test_store_saves_atomically_and_resumes_only_the_same_learner(tmp_path):
+    _ros()
+    from driftlab.ros import store
+
+    learner = make_learner("iam").reset(1)
+    learner.update(np.array([[2.0, -4.0]]))
+    passes = Passes([0, 1], ["m1->m2", "m2->m1"], [3, 40], [30, 70], [401.5, 399.25], [2.5, 2.75], 50.0, 400.0)
+    store.save(tmp_path, "carpet", {"GPR": learner}, {"GPR": [passes]})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["models.sqlite", "passes.csv"]  # no temp files
+    assert read_passes(tmp_path / "passes.csv") == [
+        {"robot": "GPR", "index": "0", "direction": "m1->m2", "d_px": "401.5", "duration_s": "2.5"},
+        {"robot": "GPR", "index": "1", "direction": "m2->m1", "d_px": "399.25", "duration_s": "2.75"}]
+    resumed = store.load_learner(tmp_path, "GPR", "carpet", make_learner("iam"))
+    assert resumed.correction.tolist() == learner.correction.tolist() and resumed.count.tolist() == [1]
+    assert store.load_learner(tmp_path, "GPR", "pvc", make_learner("iam")).batch_shape is None  # other floor
+    with pytest.raises(DriftlabError, match="not the IAM"):
+        store.load_learner(tmp_path, "GPR", "carpet", make_learner("iam", alpha=0.2))
+
+
+# ------------------------------------------------------------------------------- the tests
+
+# GPR with the largest wheel mismatch RobotParams allows (0.2; the fleet's is 0.03): a large
+# systematic error, which the calibration roll only partly absorbs (it absorbs most of a small
+# one); WBR as the fleet has it.
+ROBOTS = ("GPR", "WBR")
+ROBOT_PARAMS = {"GPR": {"wheel_mismatch": 0.2}}
+NO_REFLECTIONS = {"reflection_probability": 0.0}  # a jump of the camera would look like motion
+ALPHA = 0.05  # IAM's step: a long memory, so the final correction is a precise estimate
+SAMPLES = 120
+SKIPPED_SAMPLES = 10  # the approach from the start position
+
+
+def test_graph_learns_saves_and_stops_when_the_controller_is_killed(master, tmp_path):
+    from driftlab.ros.interface import namespace
+
+    ros = _ros()
+    topics = {"/sim_sphero/pose": "geometry_msgs/PointStamped"}
+    for r in ROBOTS:
+        ns = namespace(r)
+        topics |= {f"/{ns}/target": "geometry_msgs/PointStamped", f"/{ns}/cmd_vel": "geometry_msgs/Twist",
+                   f"/{ns}/position": "geometry_msgs/PointStamped",
+                   f"/{ns}/raw_error": "geometry_msgs/Vector3Stamped",
+                   f"/{ns}/correction": "geometry_msgs/Vector3Stamped"}
+    probe = Probe(topics)
+    models = tmp_path / "models"
+    graph = ros.RosGraph(ROBOTS, "carpet", "iam", alpha=ALPHA, model_dir=models, time_scale=TIME_SCALE,
+                         sim={"robot_params": ROBOT_PARAMS, "camera": NO_REFLECTIONS},
+                         master_uri=master.uri, log_dir=tmp_path / "logs").start()
+    try:
+        passes_csv = models / "passes.csv"
+
+        def enough() -> bool:
+            rows = read_passes(passes_csv) if passes_csv.exists() else []
+            return all(sum(row["robot"] == r for row in rows) >= 2
+                       and len(probe.messages(f"/{namespace(r)}/correction")) >= SAMPLES for r in ROBOTS)
+
+        wait_for(enough, f"two passes and {SAMPLES} error samples per robot")
+        assert graph.exited() == {}
+        graph.processes["sphero_calc"].send_signal(signal.SIGKILL)
+        graph.processes["sphero_calc"].wait()
+        killed_at = {r: sim_track(probe, namespace(r))[0][-1] for r in ROBOTS}
+        wait_for(lambda: all(sim_track(probe, namespace(r))[0][-1] > killed_at[r] + 3.0 for r in ROBOTS),
+                       "3 s of simulated time after the kill")
+    finally:
+        graph.stop()
+        probe.stop()
+
+    trajectory = default_trajectory()
+    for robot in ROBOTS:
+        ns = namespace(robot)
+        # Targets, forward vectors and positions flowed.
+        targets = {tuple(p) for p in xy(probe.messages(f"/{ns}/target")).tolist()}
+        assert len(targets) >= 3 and targets <= {tuple(p) for p in trajectory.targets_px.tolist()}
+        commands = np.array([(m["linear"]["x"], m["linear"]["y"]) for m in probe.messages(f"/{ns}/cmd_vel")])
+        speeds = np.hypot(commands[:, 0], commands[:, 1])
+        assert len(commands) > 100 and np.isfinite(commands).all() and speeds.max() <= 60 + 1e-9
+        assert len(probe.messages(f"/{ns}/position")) > 100
+
+        # The robot stopped within the driver's cmd_vel timeout (0.6 s) and its braking.
+        time_s, position = sim_track(probe, ns)
+        still = time_s > killed_at[robot] + 1.5
+        assert np.ptp(position[still], axis=0).max() < 8.0  # camera noise: 1 px per axis
+
+        # Nothing published was lost: the saved learner holds every published sample ...
+        saved = learner_from_dict(saved_model(models, robot, "carpet"))
+        corrections = probe.messages(f"/{ns}/correction")
+        assert int(saved.count[0]) in (len(corrections), len(corrections) + 1)
+        # ... and passes.csv every pass completed before the kill.
+        saved_passes = [row for row in read_passes(models / "passes.csv") if row["robot"] == robot]
+        before = time_s <= killed_at[robot]
+        expected = detect_passes(Track(time_s[before], position[before]), trajectory, 50.0)
+        assert len(saved_passes) >= 2
+        assert [int(row["index"]) for row in saved_passes] == list(range(len(saved_passes)))
+        assert len(expected) - 1 <= len(saved_passes) <= len(expected)
+        for row, d_px, duration_s, direction in zip(saved_passes, expected.d_px, expected.duration_s,
+                                                     expected.direction):
+            assert row["direction"] == direction
+            assert float(row["d_px"]) == pytest.approx(d_px, rel=1e-5)
+            assert float(row["duration_s"]) == pytest.approx(duration_s, rel=1e-5, abs=1e-6)
+
+    # The correction moved toward the robot's drift: the mean raw error (the error without the
+    # correction's effect, thesis.md errata 5) over the run.  Its standard error comes from
+    # batch means, since consecutive samples along the loop are strongly correlated.
+    raw = np.array([(m["vector"]["x"], m["vector"]["y"]) for m in probe.messages("/sphero_gpr/raw_error")])
+    raw = raw[SKIPPED_SAMPLES:]
+    drift = raw.mean(axis=0)
+    batches = np.array([b.mean(axis=0) for b in np.array_split(raw, 8)])
+    standard_error = batches.std(axis=0, ddof=1) / np.sqrt(len(batches))
+    correction = probe.messages("/sphero_gpr/correction")[-1]["vector"]
+    assert drift[1] > 3 * standard_error[1]  # a real systematic error, to the right of the aim
+    assert abs(correction["y"] - drift[1]) < drift[1] / 2  # more than half of it learned
+
+
+def test_stopping_the_master_stops_the_robots_and_keeps_every_sample(master, tmp_path):
+    ros = _ros()
+    probe = Probe({"/sim_sphero/pose": "geometry_msgs/PointStamped",
+                   "/sphero_gpr/correction": "geometry_msgs/Vector3Stamped"})
+    models = tmp_path / "models"
+    graph = ros.RosGraph(["GPR"], learner="aia", model_dir=models, time_scale=TIME_SCALE, master_uri=master.uri,
+                         sim={"camera": NO_REFLECTIONS}, log_dir=tmp_path / "logs").start()
+    try:
+        wait_for(lambda: len(probe.messages("/sphero_gpr/correction")) >= 5, "5 error samples")
+        ros.launch.stop_process(master.process)
+        wait_for(lambda: {"tracking", "sphero_main", "sphero_calc"} <= set(graph.exited()),
+                       "the nodes to notice that the master is gone")
+        assert "sim_sphero" not in graph.exited()  # a driver keeps serving (and timing out)
+        stopped_at = sim_track(probe, "sphero_gpr")[0][-1]
+        wait_for(lambda: sim_track(probe, "sphero_gpr")[0][-1] > stopped_at + 3.0, "3 s of simulated time")
+    finally:
+        graph.stop()
+        probe.stop()
+    assert graph.exited()["sphero_calc"] == 0
+    time_s, position = sim_track(probe, "sphero_gpr")
+    assert np.ptp(position[time_s > stopped_at + 1.0], axis=0).max() < 8.0  # still, but for camera noise
+    saved = saved_model(models, "GPR", "carpet")
+    assert saved["state"]["count"] == [len(probe.messages("/sphero_gpr/correction"))]
+
+
+def test_sim_sphero_honours_the_driver_contract_and_rejects_bad_commands(master, tmp_path):
+    ros = _ros()
+    probe = Probe({"/sim_sphero/pose": "geometry_msgs/PointStamped", "/rosout": "rosgraph_msgs/Log"})
+    camera = {"noise_std_px": 0.0, "drop_probability": 0.0, "reflection_probability": 0.0}
+    graph = ros.RosGraph(["GPR"], nodes=["sim_sphero"], time_scale=TIME_SCALE, master_uri=master.uri,
+                         sim={"camera": camera, "start_px": [[800.0, 600.0]], "heading_deg": [0.0]}).start()
+
+    def moved_since(t0: float) -> np.ndarray:
+        time_s, position = sim_track(probe, "sphero_gpr")
+        return position[-1] - position[time_s >= t0][0]
+
+    try:
+        wait_for(lambda: len(sim_track(probe, "sphero_gpr")[0]) > 10, "the simulated camera")
+        t0 = sim_track(probe, "sphero_gpr")[0][-1]
+        publish(("/sphero_gpr/cmd_vel", "geometry_msgs/Twist", {"linear": {"x": 300.0, "y": 0.0}}),
+                ("/sphero_gpr/cmd_vel", "geometry_msgs/Twist", {"linear": {"x": float("nan"), "y": 10.0}}),
+                ("/sphero_gpr/set_color", "std_msgs/ColorRGBA", {"r": 2.0, "g": 0.0, "b": 0.0}),
+                ("/sphero_gpr/set_back_led", "std_msgs/Float32", {"data": 1000.0}))
+        wait_for(lambda: len(warnings(probe, "/sim_sphero")) >= 4, "four warnings")
+        assert np.abs(moved_since(t0)).max() == 0.0  # none of them reached the robot
+
+        # A good command, every 0.1 s for 1 s: linear (50, 0) is RCS heading atan2(50, 0) = 90°
+        # clockwise, which is arena +y (down the image) for a robot that faced +x at power-on.
+        t1 = sim_track(probe, "sphero_gpr")[0][-1]
+        publish(("/sphero_gpr/cmd_vel", "geometry_msgs/Twist", {"linear": {"x": 50.0, "y": 0.0}}), count=10)
+        t2 = sim_track(probe, "sphero_gpr")[0][-1]
+        wait_for(lambda: sim_track(probe, "sphero_gpr")[0][-1] > t2 + 3.0, "3 s of simulated time")
+    finally:
+        graph.stop()
+        probe.stop()
+    text = "\n".join(warnings(probe, "/sim_sphero"))
+    for expected in ("speed 300 is above 255", "is not finite", "set_color (2.0, 0.0, 0.0)", "set_back_led 1000.0"):
+        assert expected in text
+    dx, dy = moved_since(t1)
+    assert dy > 100.0 and abs(dx) < dy / 3  # it rolled down the image (turning there first)
+    time_s, position = sim_track(probe, "sphero_gpr")
+    assert np.ptp(position[time_s > t2 + 1.5], axis=0).max() < 1e-6  # stopped by the cmd_vel timeout
+
+
+def test_bad_positions_and_unknown_robots_are_rejected_with_a_warning(master, tmp_path):
+    ros = _ros()
+    probe = Probe({"/rosout": "rosgraph_msgs/Log", "/sphero_gpr/position": "geometry_msgs/PointStamped",
+                   "/sphero_xyz/position": "geometry_msgs/PointStamped", "/sphero_gpr/cmd_vel": "geometry_msgs/Twist"})
+    graph = ros.RosGraph(["GPR"], model_dir=tmp_path / "models", time_scale=TIME_SCALE, master_uri=master.uri).start()
+    try:
+        wait_for(lambda: len(probe.messages("/sphero_gpr/cmd_vel")) > 10, "commands")
+        nan_point = {"x": float("nan"), "y": 100.0}
+        publish(("/sphero_gpr/position", "geometry_msgs/PointStamped",
+                 {"header": {"stamp": "now"}, "point": nan_point}),
+                ("/sim_sphero/pose", "geometry_msgs/PointStamped",
+                 {"header": {"stamp": "now", "frame_id": "sphero_gpr"}, "point": nan_point}),
+                ("/sim_sphero/pose", "geometry_msgs/PointStamped",
+                 {"header": {"stamp": "now", "frame_id": "sphero_xyz"}, "point": {"x": 10.0, "y": 10.0}}))
+        wait_for(lambda: warnings(probe, "/sphero_calc") and len(warnings(probe, "/tracking")) >= 2,
+                       "the warnings")
+    finally:
+        graph.stop()
+        probe.stop()
+    assert "position (nan, 100.0) px is not finite" in "\n".join(warnings(probe, "/sphero_calc"))
+    tracking = "\n".join(warnings(probe, "/tracking"))
+    assert "position (nan, 100.0) px is not finite" in tracking
+    assert "unknown robot namespace 'sphero_xyz'" in tracking
+    assert probe.messages("/sphero_xyz/position") == []
+    tracked = xy(probe.messages("/sphero_gpr/position", publisher="/tracking"))
+    assert len(tracked) > 10 and np.isfinite(tracked).all()
+    commands = [(m["linear"]["x"], m["linear"]["y"]) for m in probe.messages("/sphero_gpr/cmd_vel")]
+    assert np.isfinite(commands).all()
+
+
+def test_roslaunch_runs_the_simulated_graph(master, tmp_path):
+    ros = _ros()
+    probe = Probe({"/sphero_gpr/correction": "geometry_msgs/Vector3Stamped",
+                   "/sphero_obo/cmd_vel": "geometry_msgs/Twist"})
+    env = {**os.environ, "ROS_PACKAGE_PATH": str(ros.PACKAGE_DIR), "DRIFTLAB_PYTHON": sys.executable}
+    models = tmp_path / "models"
+    with open(tmp_path / "roslaunch.log", "wb") as log:
+        launch = subprocess.Popen(["roslaunch", "driftlab", "sim.launch", "robots:=[GPR, OBO]", "learner:=aia",
+                                   f"time_scale:={TIME_SCALE}", f"model_dir:={models}"],
+                                  env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        wait_for(lambda: len(probe.messages("/sphero_gpr/correction")) >= 3
+                       and probe.messages("/sphero_obo/cmd_vel"), "samples and commands")
+    finally:
+        assert ros.launch.stop_process(launch) == 0
+        probe.stop()
+    saved = saved_model(models, "GPR", "carpet")
+    assert saved["name"] == "aia" and saved["state"]["count"][0] >= 3
+
+
+def test_run_graph_starts_its_own_master_and_stops_everything(tmp_path, monkeypatch):
+    ros = _ros()
+    monkeypatch.setenv("ROS_HOME", str(tmp_path / "ros_home"))
+    uri = f"http://127.0.0.1:{_free_port()}"
+    assert not ros.launch.master_online(uri)
+    models = ros.run_graph(["GPR"], "pvc", "atc", duration_s=8.0, time_scale=TIME_SCALE, master_uri=uri,
+                           model_dir=tmp_path / "models", log_dir=tmp_path / "logs")
+    assert not ros.launch.master_online(uri)  # the master it started is gone again
+    assert saved_model(models, "GPR", "pvc")["state"]["count"][0] > 0
+
+
+def test_run_graph_reports_bad_arguments_and_a_node_that_fails(master, tmp_path):
+    ros = _ros()
+    with pytest.raises(DriftlabError, match="unknown robot 'XYZ'"):
+        ros.run_graph(["XYZ"], duration_s=1.0, master_uri=master.uri)
+    with pytest.raises(DriftlabError, match="unknown learner 'best'"):
+        ros.run_graph(["GPR"], learner="best", duration_s=1.0, master_uri=master.uri)
+    with pytest.raises(DriftlabError, match=r"ROS node sphero_calc ended with status 2 \(see .*sphero_calc.log\)"):
+        ros.run_graph(["GPR"], controller={"radius": -1.0}, duration_s=60.0, master_uri=master.uri,
+                      model_dir=tmp_path / "models", log_dir=tmp_path / "logs")
+    assert "radius_px (r) must be a number > 0, got -1.0" in (tmp_path / "logs" / "sphero_calc.log").read_text()
+
+
+# ----------------------------------------------------------------------------- the probe
+
+def _plain(value):
+    import genpy
+
+    if isinstance(value, genpy.Message):
+        return {slot: _plain(getattr(value, slot)) for slot in value.__slots__}
+    if isinstance(value, genpy.TVal):
+        return value.to_sec()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _fill(msg, fields: dict) -> None:
+    import rospy
+
+    for key, value in fields.items():
+        if value == "now":
+            setattr(msg, key, rospy.Time.now())
+        elif isinstance(value, dict):
+            _fill(getattr(msg, key), value)
+        else:
+            setattr(msg, key, value)
+
+
+def _main(argv: list[str]) -> None:
+    import driftlab.ros  # noqa: F401  (finds Debian's ROS packages)
+    import roslib.message
+    import rospy
+
+    mode, args = argv[0], argv[1:]
+    rospy.init_node(f"test_{mode}", anonymous=True, disable_signals=mode == "publish")
+    if mode == "probe":
+        lock = threading.Lock()
+
+        def on_message(msg, name: str) -> None:
+            line = json.dumps({"topic": name, "data": _plain(msg), "from": msg._connection_header["callerid"]})
+            with lock:
+                print(line, flush=True)
+
+        for arg in args:
+            name, kind = arg.split("=")
+            rospy.Subscriber(name, roslib.message.get_message_class(kind), on_message, callback_args=name,
+                             queue_size=1000)
+        print("ready", flush=True)
+        rospy.spin()
+    else:
+        messages, count = json.loads(args[0]), int(args[1])
+        publishers = [rospy.Publisher(name, roslib.message.get_message_class(kind), queue_size=10)
+                      for name, kind, _ in messages]
+        deadline = time.monotonic() + 30
+        while any(p.get_num_connections() == 0 for p in publishers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        for _ in range(count):
+            for publisher, (_, kind, fields) in zip(publishers, messages):
+                msg = roslib.message.get_message_class(kind)()
+                _fill(msg, fields)
+                publisher.publish(msg)
+            time.sleep(0.1)
+        time.sleep(0.3)
+
+
+if __name__ == "__main__":
+    _main(sys.argv[1:])
