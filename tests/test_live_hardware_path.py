@@ -17,6 +17,7 @@ from driftlab.drivers.spherov2_driver import Spherov2Driver
 from driftlab.drivers.tcp_relay import TcpRelayServer
 from driftlab.drivers.virtual_sphero import VirtualSpheroFleet
 from driftlab.live.drive import DriveConfig, run_drive
+from driftlab.live.runlog import read_run_log
 from driftlab.live.world import CameraWorld
 from driftlab.robot.fleet import get_floor, get_robot
 from driftlab.robot.model import SpheroModel
@@ -93,10 +94,12 @@ def config(tmp_path, robots, minutes):
 
 def test_a_run_over_spherov2_calibrates_learns_and_stops(tmp_path, robots, emulated):
     e = emulated()
-    start = e.model.position_cm.copy()
     result = run_drive(config(tmp_path, robots, 0.8), world=e.world())
     assert (result.samples > 10).all()
-    assert (np.linalg.norm(e.model.position_cm - start, axis=1) > 20).all()  # the emulated robots drove
+    for name in NAMES:  # the emulated robots drove, as the camera saw them: over 50 cm of the arena
+        seen = np.array([(m["x_px"], m["y_px"]) for topic, m in read_run_log(tmp_path / "run")
+                         if topic == f"/{name}/tracking" and m["status"] == "ok"])
+        assert np.ptp(seen, axis=0).max() > 200
     for i in range(2):
         drives = e.drives(i)
         assert len(drives) > 20 and max(d.args["speed"] for d in drives) > 0
@@ -106,15 +109,18 @@ def test_a_run_over_spherov2_calibrates_learns_and_stops(tmp_path, robots, emula
 
 
 def test_lost_track_sends_a_stop_within_the_timeout(tmp_path, robots, emulated):
-    """In real time: the robot is hidden from the camera at 7 s; by 7.6 s it must be stopping."""
+    """In real time: GPR is hidden from the camera at 7 s (last seen in the frame before)."""
     e = emulated(hide=(7.0, 11.0), realtime=True)
     run_drive(config(tmp_path, robots, 0.2), world=e.world())
+    commanded = [(m["t"], m["speed"]) for topic, m in read_run_log(tmp_path / "run") if topic == "/GPR/command"]
+    assert any(speed > 0 for t, speed in commanded if 4.5 <= t < 7.0)
+    first = next(t for t, speed in commanded if t >= 7.0 and speed == 0)
+    assert first <= 7.0 + 0.6 + DT  # the loop stops it once it has been lost for 0.6 s
+    assert all(speed == 0 for t, speed in commanded if first <= t < 11.0)
     drives = e.drives(0)
-    assert any(d.args["speed"] > 0 for d in drives if 4.5 <= d.time_s < 7.0)
-    after = [d for d in drives if 7.0 <= d.time_s < 11.0]
-    first_stop = next(d for d in after if d.args["speed"] == 0)
-    assert first_stop.time_s <= 7.0 + 0.6 + DT + 0.15  # the timeout, a frame, the link's latency
-    assert all(d.args["speed"] == 0 for d in after if d.time_s > first_stop.time_s)
+    received = next(d for d in drives if d.time_s >= 7.0 and d.args["speed"] == 0)
+    assert received.time_s <= first + 0.3  # and the stop reaches the robot over spherov2's link
+    assert all(d.args["speed"] == 0 for d in drives if received.time_s <= d.time_s < 11.0)
 
 
 def test_sigterm_stops_every_robot(tmp_path, robots, emulated):
