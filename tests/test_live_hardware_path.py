@@ -93,8 +93,8 @@ def config(tmp_path, robots, minutes):
 
 
 def test_a_run_over_spherov2_calibrates_learns_and_stops(tmp_path, robots, emulated):
-    e = emulated()
-    result = run_drive(config(tmp_path, robots, 0.8), world=e.world())
+    e = emulated(realtime=True)  # the link's real latency against the robots' real time
+    result = run_drive(config(tmp_path, robots, 0.5), world=e.world())
     assert (result.samples > 10).all()
     for name in NAMES:  # the emulated robots drove, as the camera saw them: over 50 cm of the arena
         seen = np.array([(m["x_px"], m["y_px"]) for topic, m in read_run_log(tmp_path / "run")

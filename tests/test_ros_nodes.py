@@ -429,6 +429,39 @@ def test_run_graph_reports_bad_arguments_and_a_node_that_fails(master, tmp_path)
 
 # ----------------------------------------------------------------------------- the probe
 
+def test_tracking_node_publishes_the_opencv_tracker_on_recorded_footage(master, tmp_path):
+    """The tracking node's camera source: OpenCV on a folder of rendered frames, positions
+    within a pixel of the ground truth, one topic per robot."""
+    from driftlab.camera import CameraModel
+    from driftlab.camera.render import FootageRenderer, wandering_tracks, write_footage
+
+    ros = _ros()
+    rng = np.random.default_rng(8)
+    camera = CameraModel(frame_rate_hz=15.0, drop_probability=0.0, reflection_probability=0.0)
+    colours = [(0, 255, 0), (255, 0, 0)]
+    truth = wandering_tracks(rng, 60, 2, camera)
+    write_footage(FootageRenderer(np.array(colours), camera, rng).render_footage(truth), tmp_path / "footage",
+                  frame_rate_hz=15.0, names=["GPR", "OBO"])
+    robots = tmp_path / "robots.toml"
+    robots.write_text("".join(f'[[robot]]\nname = "{n}"\ncolour = [{c[0]}, {c[1]}, {c[2]}]\nbluetooth = "SM-{n}"\n\n'
+                              for n, c in zip(["GPR", "OBO"], colours)))
+    probe = Probe({"/sphero_gpr/position": "geometry_msgs/PointStamped",
+                   "/sphero_obo/position": "geometry_msgs/PointStamped"})
+    graph = ros.RosGraph(["GPR", "OBO"], nodes=["tracking"], master_uri=master.uri, model_dir=tmp_path / "m",
+                         tracking={"source": "camera", "camera": str(tmp_path / "footage" / "frames"),
+                                   "robots_file": str(robots), "fps": 15.0}).start()
+    try:
+        wait_for(lambda: all(len(probe.messages(f"/sphero_{n}/position")) >= 50 for n in ("gpr", "obo")),
+                 "tracked positions")
+    finally:
+        graph.stop()
+        probe.stop()
+    for k, name in enumerate(("gpr", "obo")):
+        got = xy(probe.messages(f"/sphero_{name}/position"))
+        error = np.linalg.norm(got[:, None, :] - truth[None, :, k, :], axis=2).min(axis=1)
+        assert np.median(error) < 1.0 and error.max() < 2.0
+
+
 def _plain(value):
     import genpy
 

@@ -14,9 +14,9 @@ Each robot, independently:
    (Table 6.1, r).  The **forward vector** is ``f = u·a + R(a)·μ_c`` (px): the learner's
    correction ``μ_c`` (per ``u`` px travelled) is added to it (§6.1.1), expressed in the path
    frame of ``a`` (``correction_frame="path"``, driftlab's default) or in the arena frame
-   (``"arena"``, the literal reading).  The command is the RCS heading of ``f``
-   (``β = θ − γ``) and the speed of Eq. 6.1 for the distance to the target, clamped to
-   ``max_speed``.
+   (``"arena"``, the literal reading), and capped at ``u`` (45° off the aim).  The command is
+   the RCS heading of ``f`` (``β = θ − γ``) and the speed of Eq. 6.1 for the distance to the
+   target, clamped to ``max_speed``.
 3. **Samples an error** after every ``update_distance_px`` (u) travelled, and feeds it to the
    learner (below).
 4. With ``periodic_calibration`` it calibrates again at the start of the trajectory once it
@@ -311,7 +311,11 @@ class Controller:
         to_target = self.targets_px - p
         aim = unit(to_target)
         mu = from_path_frame(correction, aim) if self._path else correction
-        forward = prm.update_distance_px[:, None] * aim + mu
+        # A correction as long as the aim itself would send the robot 45° or more off its
+        # target; learned from glitches (tracking jumps, a lagging link), it is capped there.
+        u = prm.update_distance_px[:, None]
+        mu = mu * np.minimum(1.0, u / np.maximum(norm(mu)[:, None], 1e-12))
+        forward = u * aim + mu
         theta = np.arctan2(forward[:, 1], forward[:, 0])
         heading = command_heading_deg_cw(theta, self.gamma_rad)
         speed = np.minimum(speed_law(norm(to_target), prm.min_speed, prm.max_speed, prm.dis_max_px), prm.max_speed)

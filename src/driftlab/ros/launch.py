@@ -103,6 +103,8 @@ class RosGraph:
             ``min_speed``, ``max_speed``, ``periodic_calibration``, …, ``resume``).
         sim: further ``sim_sphero`` parameters (``camera``, ``start_px``, ``heading_deg``,
             ``cmd_vel_timeout``).
+        tracking: ``tracking`` parameters (default ``{"source": "sim"}``; a real camera:
+            ``{"source": "camera", "camera": "0", "robots_file": "robots.toml"}``).
         master_uri: the master to use or start (default ``$ROS_MASTER_URI``).
         log_dir: write each process's output to ``<log_dir>/<node>.log`` (default: this
             process's terminal).
@@ -114,7 +116,8 @@ class RosGraph:
                  alpha: float | None = None, training_size: int | None = None,
                  trajectory: str | Path = "default", model_dir: str | Path = "driftlab-models",
                  time_scale: float = 1.0, seed: int = 0, controller: Mapping[str, Any] | None = None,
-                 sim: Mapping[str, Any] | None = None, master_uri: str | None = None,
+                 sim: Mapping[str, Any] | None = None, tracking: Mapping[str, Any] | None = None,
+                 master_uri: str | None = None,
                  log_dir: str | Path | None = None, nodes: Sequence[str] = NODES) -> None:
         if isinstance(robots, str) or not robots:
             raise DriftlabError(f"robots must be a non-empty list of robot names, got {robots!r}")
@@ -136,7 +139,7 @@ class RosGraph:
             "/floor": floor,
             "/use_sim_time": "sim_sphero" in self.nodes,
             "/sim_sphero": {"time_scale": time_scale, "seed": seed, **(sim or {})},
-            "/tracking": {"source": "sim"},
+            "/tracking": dict(tracking or {"source": "sim"}),
             "/sphero_main": {"trajectory": trajectory},
             "/sphero_calc": {"learner": learner, **learner_options, "model_dir": str(self.model_dir),
                              **(controller or {})},

@@ -10,7 +10,11 @@ Sources:
 
 - ``sim``: the simulated camera of :mod:`~driftlab.ros.sim_sphero`, its
   ``/sim_sphero/pose`` topic (``~sim_topic``);
-- an OpenCV tracker on the camera's frames is the next one to plug in here.
+- ``camera``: driftlab's OpenCV tracker (:class:`driftlab.tracking.Tracker`) on a camera
+  (``~camera``: an index such as ``0``), a video file or a folder of images (played at
+  ``~fps``, default the file's or 30), each robot told apart by its LED colour from
+  ``~robots_file`` (the robots file of ``driftlab drive``, whose names are the graph's
+  robots).  A robot the tracker reports lost is not published; ``sphero_calc`` stops it.
 """
 
 from __future__ import annotations
@@ -43,7 +47,58 @@ class SimPoseSource:
         rospy.Subscriber(self.topic, PointStamped, on_pose, queue_size=100)
 
 
-SOURCES: dict[str, type] = {"sim": SimPoseSource}
+class CameraSource:
+    """Detections of the OpenCV tracker on camera frames (module docstring)."""
+
+    def __init__(self) -> None:
+        import numpy as np
+
+        from driftlab.robots_file import load_robots_file
+        from driftlab.tracking import Tracker, open_source
+
+        robots_file = node.param("~robots_file", None)
+        if not robots_file:
+            raise DriftlabError("~source camera needs ~robots_file, the robots file with each robot's colour")
+        self.specs = load_robots_file(robots_file)
+        graph = set(node.robots())
+        unknown = [spec.name for spec in self.specs if spec.name.upper() not in graph]
+        if unknown:
+            raise DriftlabError(f"{robots_file}: robots {unknown} are not in /robots {sorted(graph)}")
+        fps = node.param("~fps", None)
+        self.source = str(node.param("~camera", "0"))
+        self.frames = open_source(self.source, None if fps is None else float(fps))
+        start = [spec.start_px for spec in self.specs]
+        self.tracker = Tracker(np.array([spec.colour_rgb for spec in self.specs]),
+                               start_px=None if any(p is None for p in start) else np.array(start, float))
+        self.live = self.source.isdigit()
+
+    def start(self, emit: Emit, reject: Callable[[str, DriftlabError], None]) -> None:
+        import threading
+        import time
+
+        names = [namespace(spec.name) for spec in self.specs]
+
+        def run() -> None:
+            t0, wall0 = rospy.Time.now(), time.monotonic()
+            for t, image in self.frames:
+                if rospy.is_shutdown():
+                    break
+                if not self.live:  # play a recording at its own rate
+                    time.sleep(max(0.0, wall0 + t - time.monotonic()))
+                result = self.tracker.track(image, t)
+                stamp = t0 + rospy.Duration.from_sec(t)
+                for ns, (x, y), status in zip(names, result.positions_px, result.status):
+                    if status == "ok":
+                        try:
+                            emit(ns, stamp, float(x), float(y))
+                        except DriftlabError as error:
+                            reject(self.source, error)
+            rospy.loginfo(f"camera source {self.source}: no more frames")
+
+        threading.Thread(target=run, name="camera-source", daemon=True).start()
+
+
+SOURCES: dict[str, type] = {"sim": SimPoseSource, "camera": CameraSource}
 
 
 class Tracking:

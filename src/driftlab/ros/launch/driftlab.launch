@@ -13,10 +13,14 @@
   <arg name="model_dir" default=""/>                <!-- [$ROS_HOME/driftlab] -->
   <arg name="trajectory" default="default"/>        <!-- or a CSV file with columns x_px,y_px -->
   <arg name="track" default="true"/>                <!-- false: another tracker publishes /<ns>/position -->
-  <arg name="tracking_source" default="sim"/>
+  <arg name="tracking_source" default="sim"/>     <!-- camera: driftlab's OpenCV tracker -->
+  <arg name="camera" default="0"/>                  <!-- camera index, video file or image folder -->
+  <arg name="robots_file" default=""/>              <!-- the robots file (each robot's LED colour) -->
 
   <node if="$(arg track)" pkg="driftlab" type="driftlab_node" name="tracking" args="tracking" output="screen">
     <param name="source" value="$(arg tracking_source)"/>
+    <param name="camera" value="$(arg camera)"/>
+    <param name="robots_file" value="$(arg robots_file)"/>
   </node>
   <node pkg="driftlab" type="driftlab_node" name="sphero_main" args="sphero_main" output="screen">
     <param name="trajectory" value="$(arg trajectory)"/>

@@ -1,13 +1,13 @@
 <launch>
   <!-- Real Spheros through sphero_ros's driver, with driftlab's sphero_main and sphero_calc:
 
-         roslaunch driftlab real.launch robots:="[GPR, WBR]" learner:=aia
+         roslaunch driftlab real.launch robots:="[GPR, WBR]" learner:=aia camera:=0 robots_file:=robots.toml
 
        Needs sphero_ros (github.com/mmwise/sphero_ros, package sphero_node) built in a catkin
-       workspace on ROS_PACKAGE_PATH, and a tracker that publishes each robot's camera position
-       on /<ns>/position (geometry_msgs/PointStamped, arena px, 4 px/cm, origin top-left,
-       header.stamp = the frame's time).  driftlab's tracking node has no camera source yet
-       (track:=true tracking_source:=NAME once it has).
+       workspace on ROS_PACKAGE_PATH.  driftlab's tracking node runs its OpenCV tracker on the
+       camera (each robot told apart by its colour in robots_file); with track:=false another
+       tracker must publish each robot's position on /<ns>/position (geometry_msgs/PointStamped,
+       arena px, 4 px/cm, origin top-left, header.stamp = the frame's time).
 
        One <include> of sphero.launch per robot: edit the list below to match `robots`
        (lower-case names).  The drivers stop their robots when they shut down, and after
@@ -24,8 +24,10 @@
   <arg name="periodic_calibration" default=""/>
   <arg name="model_dir" default=""/>
   <arg name="trajectory" default="default"/>
-  <arg name="track" default="false"/>
-  <arg name="tracking_source" default="sim"/>
+  <arg name="track" default="true"/>
+  <arg name="tracking_source" default="camera"/>
+  <arg name="camera" default="0"/>
+  <arg name="robots_file" default=""/>
 
   <rosparam param="robots" subst_value="true">$(arg robots)</rosparam>
   <param name="floor" value="$(arg floor)"/>
