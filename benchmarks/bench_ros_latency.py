@@ -16,7 +16,6 @@ with their ratio.  Needs ROS (``sudo bash tools/install-ros.sh``).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import socket
@@ -26,16 +25,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-import driftlab.ros as ros  # first: it finds Debian's ROS packages for rospy below
 import rospy
 from geometry_msgs.msg import PointStamped, Twist
 
+import driftlab.ros as ros  # first: it finds Debian's ROS packages for rospy below
 from driftlab.arena import default_trajectory
 from driftlab.controller import Controller, ControllerParams
 from driftlab.learners import make_learner
-from driftlab.ros.interface import command_from_twist, position_msg
+from driftlab.live.models import ModelStore
 from driftlab.robot.model import SPEED_CM_S_PER_UNIT
+from driftlab.ros.interface import command_from_twist, position_msg
 
 FRAME_S = 1 / 30
 PX_PER_CM = 4.0
@@ -102,8 +101,8 @@ def ros_latencies(messages: int, warmup: int, work_dir: Path) -> tuple[np.ndarra
         rospy.signal_shutdown("benchmark done")
         graph.stop()
         ros.launch.stop_process(master)
-    saved = json.loads((work_dir / "models" / "GPR-carpet-atc.json").read_text())
-    return np.array(latencies[warmup:]), saved["state"]["count"][0]
+    saved = ModelStore(work_dir / "models" / "models.sqlite").get("GPR", "carpet")
+    return np.array(latencies[warmup:]), saved.samples
 
 
 def library_latencies(messages: int, warmup: int) -> np.ndarray:
