@@ -16,7 +16,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 from driftlab.arena.trajectory import default_trajectory
 from driftlab.live.drive import DriveConfig, run_drive
 from driftlab.live.world import VirtualWorld
