@@ -124,9 +124,10 @@ def render_report(study: SimulationStudy, figures: dict[str, str] | None) -> str
         rows = d.where(learner=name).rows
         a1, a10 = (_accepted(d, rows, f, ("mu", "mu")) for f in THRESHOLDS)
         out.append(f"| {name.upper()} | {a1} | {a10} | {THESIS_DISTORTION_ACCEPTED_10PCT[name]} | {spread[name]:.2f} |")
-    out += ["", "All three are unbiased or nearly so: ATC's mean of 30 has spread σ/√30; AIA's exponential "
-            "average forgets fast (spread σ·√(α/(2−α)) = σ/√3, the widest); IAM is the tightest "
-            f"(σ·√(0.1/1.9)) but after {LEARNING_ITERATIONS} iterations still carries a bias of "
+    out += ["", "All three are unbiased or nearly so: ATC's mean of 30 has spread σ/√30 ≈ 0.18σ, the "
+            "tightest; AIA's exponential average forgets fast (spread σ·√(α/(2−α)) = σ/√3, the widest); "
+            f"IAM's spread σ·√(0.1/1.9) ≈ 0.23σ is close to ATC's, but after {LEARNING_ITERATIONS} iterations "
+            "it still carries a bias of "
             f"(1 − α)^{LEARNING_ITERATIONS} = {0.9 ** LEARNING_ITERATIONS:.3f} of μ (4.2 %), which shows in its AE "
             "at μ = 15. With 100 repetitions the 10 % threshold is wide enough that all of them pass nearly "
             "everywhere; the thesis's lower counts are within what one draw of 100 repetitions can give "
