@@ -66,7 +66,7 @@ def loop_study(reps: int, seed: int, per_step: bool = False) -> dict[str, np.nda
     def grid(models, n_steps, experiment, name, params, closed=False, raw=True):
         finals = []
         for k, model in enumerate(models):
-            rng = np.random.default_rng([seed, experiment, k, 1])
+            rng = S.generator(seed, experiment, k, 1)
             finals.append([loop_run(name, params, draws(model, n_steps, rng), closed, raw) for _ in range(reps)])
         return np.array(finals)
 
@@ -82,7 +82,7 @@ def loop_study(reps: int, seed: int, per_step: bool = False) -> dict[str, np.nda
     schedule = S.environment_schedule()
     n_env = S.SEGMENT_STEPS * len(schedule.models)
     for label, name, params in S.ENVIRONMENT_LEARNERS:
-        rng = np.random.default_rng([seed, S._EXP_ENVIRONMENT, 1])
+        rng = S.generator(seed, S._EXP_ENVIRONMENT, 1)
         out[f"environment/{label}"] = np.array([loop_run(name, params, draws(schedule, n_env, rng))
                                                 for _ in range(reps)])
     drifts = list(S.closed_loop_drifts())

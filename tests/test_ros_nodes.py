@@ -449,8 +449,9 @@ def test_tracking_node_publishes_the_opencv_tracker_on_recorded_footage(master, 
                    "/sphero_obo/position": "geometry_msgs/PointStamped"})
     graph = ros.RosGraph(["GPR", "OBO"], nodes=["tracking"], master_uri=master.uri, model_dir=tmp_path / "m",
                          tracking={"source": "camera", "camera": str(tmp_path / "footage" / "frames"),
-                                   "robots_file": str(robots), "fps": 15.0}).start()
+                                   "robots_file": str(robots), "fps": 15.0})
     try:
+        graph.start()
         wait_for(lambda: all(len(probe.messages(f"/sphero_{n}/position")) >= 50 for n in ("gpr", "obo")),
                  "tracked positions")
     finally:

@@ -3,7 +3,7 @@
 Every experiment is vectorised: all distributions and repetitions of one learner are one
 batch of shape ``(n_distributions, reps)`` advanced together by
 :func:`~driftlab.sim.run_point_mass`.  Randomness is drawn per experiment and
-distribution from ``numpy.random.default_rng([seed, experiment, distribution])``, and the
+distribution from its own generator, :func:`generator` ``(seed, experiment, distribution)``, and the
 learners of one experiment see the same disturbances (common random numbers), so they are
 compared on equal terms and the same seed gives the same numbers.
 
@@ -101,11 +101,17 @@ class SimulationStudy:
         }
 
 
+def generator(*key: int) -> np.random.Generator:
+    """The study's random stream for ``key`` (seed, experiment, distribution): NumPy's SFC64,
+    whose normals come about 20 % faster than the default PCG64's, seeded by a SeedSequence."""
+    return np.random.Generator(np.random.SFC64(np.random.SeedSequence(list(key))))
+
+
 def _disturbances(models: list[NoiseModel], n_steps: int, reps: int, seed: int, experiment: int) -> np.ndarray:
     """``(n_steps, len(models), reps, 2)`` (a view), each model from its own seeded generator."""
     out = np.empty((len(models), n_steps, reps, 2))  # each model's draws contiguous, drawn in place
     for k, model in enumerate(models):
-        model.sample_steps(np.random.default_rng([seed, experiment, k]), n_steps, (reps,), out=out[k])
+        model.sample_steps(generator(seed, experiment, k), n_steps, (reps,), out=out[k])
     return out.transpose(1, 0, 2, 3)
 
 
@@ -189,7 +195,7 @@ def run_changing_environment(reps: int, seed: int) -> tuple[Table, dict[str, Poi
     """
     schedule = environment_schedule()
     n_steps = SEGMENT_STEPS * len(schedule.models)
-    eps = schedule.sample_steps(np.random.default_rng([seed, _EXP_ENVIRONMENT]), n_steps, (reps,))
+    eps = schedule.sample_steps(generator(seed, _EXP_ENVIRONMENT), n_steps, (reps,))
     table = Table(["learner", "segment", "mu_x", "mu_y", "muc_x", "muc_y", "ae_x", "ae_y"])
     runs = {}
     for label, name, params in ENVIRONMENT_LEARNERS:

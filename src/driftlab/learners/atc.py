@@ -79,17 +79,19 @@ class ATC(Learner):
             return None  # streams out of step: one update per step
         start = int(count.flat[0]) if count.size else 0
         size, n = self.training_size, len(errors)
-        out = np.empty_like(errors)
+        out = np.zeros_like(errors)  # μ_c is 0 until the first block is complete: nothing to write
         c = self._correction.copy()
         j = 0
         while j < n:
             if not (self.periodic or start + j < size):
-                out[j:] = c  # trained for good
+                if c.any():
+                    out[j:] = c  # trained for good
                 break
             stop = j + size - (start + j) % size  # one past the step that completes the block
             end = min(stop, n)
             block = errors[j:end] + feedback * c if feedback else errors[j:end]  # what is stored
-            out[j:end] = c
+            if c.any():
+                out[j:end] = c
             if end == stop:
                 if len(block) < size:  # the block began before this call: earlier errors are in memory
                     overwritten = self._memory[(start + np.arange(j, end)) % size].sum(axis=0)

@@ -52,10 +52,11 @@ class IncrementalAverage(Learner):
         filter, two NumPy operations per step over the whole batch (faster here than
         ``scipy.signal.lfilter``, which copies a strided batch)."""
         a = 1.0 - self.alpha + self.alpha * feedback
-        out = np.multiply(errors, self.alpha)
-        previous = self._correction
+        out = np.multiply(errors, self.alpha, order="C")
+        previous, scaled = self._correction, np.empty_like(self._correction)
         for t in range(len(out)):
-            out[t] += a * previous
+            np.multiply(previous, a, out=scaled)
+            np.add(out[t], scaled, out=out[t])
             previous = out[t]
         if len(out):
             self._correction[...] = out[-1]

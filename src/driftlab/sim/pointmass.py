@@ -124,7 +124,8 @@ def run_point_mass(
     # whose dependence is linear (feedback −1), so the learner takes the whole run at once.
     residual = loop == "closed" and feed == "residual"
     learner.reset(eps.shape[1:-1])
-    corrections = learner.update_sequence(-eps, feedback=-1.0 if residual else 0.0)
+    errors = np.negative(eps, order="C")  # time-major in memory, whatever the disturbance's layout
+    corrections = learner.update_sequence(errors, feedback=-1.0 if residual else 0.0)
     return PointMassRun(eps, corrections, loop, feed, tuple(step_cm))
 
 
