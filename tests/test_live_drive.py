@@ -178,3 +178,15 @@ def test_sigterm_stops_the_run_cleanly(tmp_path, robots):
     events = [m for topic, m in read_run_log(run) if topic == "/run/event"]
     assert events[-1]["event"] == "stop" and events[-1]["reason"] == "SIGTERM"
     assert ModelStore(tmp_path / "models.sqlite").get("GPR", "carpet") is not None
+
+
+def test_real_robots_with_a_missing_video_fail_before_connecting(tmp_path):
+    robots = tmp_path / "real.toml"
+    robots.write_text('[[robot]]\nname = "GPR"\ncolour = "#00ff00"\nbluetooth = "SM-0000"\n')
+    out = tmp_path / "run"
+    for args, message in ((["--camera", str(tmp_path / "missing.mp4")], "missing.mp4"),
+                          ([], "real robots need --camera")):
+        proc = subprocess.run([sys.executable, "-m", "driftlab", "drive", "--robots", str(robots), "--out", str(out),
+                               *args], capture_output=True, text=True, env={**os.environ, "DRIFTLAB_HOME": str(tmp_path)})
+        assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+        assert not out.exists()
