@@ -190,3 +190,20 @@ def test_real_robots_with_a_missing_video_fail_before_connecting(tmp_path):
                                *args], capture_output=True, text=True, env={**os.environ, "DRIFTLAB_HOME": str(tmp_path)})
         assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
         assert not out.exists()
+
+
+@pytest.mark.parametrize("args, robots_text, message", [
+    (["--radius", "-5"], ROBOTS, "radius_px (r) must be a number > 0"),
+    (["--update-distance", "0"], ROBOTS, "update_distance_px (u) must be a number > 0"),
+    (["--floor", "lava"], ROBOTS, "unknown floor 'lava'"),
+    ([], ROBOTS.replace('virtual = "WBR"', 'virtual = "XYZ"'), "XYZ"),
+])
+def test_drive_bad_parameters_one_line_status_2(tmp_path, args, robots_text, message):
+    robots = tmp_path / "robots.toml"
+    robots.write_text(robots_text)
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "driftlab", "drive", "--robots", str(robots), "--out", str(out),
+                           "--minutes", "0.1", *args], capture_output=True, text=True,
+                          env={**os.environ, "DRIFTLAB_HOME": str(tmp_path)})
+    assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+    assert not out.exists()
