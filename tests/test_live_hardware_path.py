@@ -135,3 +135,25 @@ def test_sigterm_stops_every_robot(tmp_path, robots, emulated):
     for i in range(2):
         drives = e.drives(i)
         assert max(d.args["speed"] for d in drives) > 0 and drives[-1].args["speed"] == 0
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")  # spherov2's writer dies with the link
+def test_a_dropped_link_is_retried_and_the_run_goes_on(tmp_path, robots, emulated):
+    e = emulated()
+    toy = e.fleet.toy(BLUETOOTH[0])
+    dropped_at = []
+
+    def drop():
+        dropped_at.append(e.model.time_s)
+        toy.drop_link()
+
+    timer = threading.Timer(4.0, drop)
+    timer.start()
+    try:
+        result = run_drive(config(tmp_path, robots, 1.2), world=e.world())
+    finally:
+        timer.cancel()
+    assert result.stopped_by == "time" and dropped_at
+    after = [d for d in e.drives(0) if d.time_s > dropped_at[0] + 1.0]
+    assert any(d.args["speed"] > 0 for d in after)  # reconnected and driving again
+    assert e.drives(0)[-1].args["speed"] == 0 and e.drives(1)[-1].args["speed"] == 0
