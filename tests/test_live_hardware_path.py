@@ -139,7 +139,7 @@ def test_sigterm_stops_every_robot(tmp_path, robots, emulated):
 
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")  # spherov2's writer dies with the link
 def test_a_dropped_link_is_retried_and_the_run_goes_on(tmp_path, robots, emulated):
-    e = emulated()
+    e = emulated(realtime=True)  # the link's timeouts in the robots' own time
     toy = e.fleet.toy(BLUETOOTH[0])
     dropped_at = []
 
@@ -147,10 +147,10 @@ def test_a_dropped_link_is_retried_and_the_run_goes_on(tmp_path, robots, emulate
         dropped_at.append(e.model.time_s)
         toy.drop_link()
 
-    timer = threading.Timer(4.0, drop)
+    timer = threading.Timer(10.0, drop)  # after both calibrations, while driving
     timer.start()
     try:
-        result = run_drive(config(tmp_path, robots, 1.2), world=e.world())
+        result = run_drive(config(tmp_path, robots, 0.5), world=e.world())
     finally:
         timer.cancel()
     assert result.stopped_by == "time" and dropped_at
