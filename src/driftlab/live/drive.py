@@ -17,7 +17,9 @@ arena's columns, appended pass by pass), and ``state.json`` (the configuration a
 robot's learner, rewritten atomically after every sample), so a run killed at any moment
 keeps every completed sample and ``--resume`` continues with the learned state.  At the end
 each robot's learner is saved in the model store (:mod:`driftlab.live.models`) and is
-loaded at the next run of that robot on that floor.
+loaded at the next run of that robot on that floor.  A resumed session calibrates again
+(the heading frame of a robot that was switched off is gone); resumed virtual robots start
+afresh at the trajectory's start, with their learned state.
 """
 
 from __future__ import annotations
