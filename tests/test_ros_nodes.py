@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 from waiting import wait_until
 
-from driftlab.arena import Passes, Track, default_trajectory, detect_passes
+from driftlab.arena import Track, default_trajectory, detect_passes
 from driftlab.errors import DriftlabError
 from driftlab.learners import learner_from_dict, make_learner
 
@@ -183,12 +183,20 @@ def test_store_saves_atomically_and_resumes_only_the_same_learner(tmp_path):
 
     learner = make_learner("iam").reset(1)
     learner.update(np.array([[2.0, -4.0]]))
-    passes = Passes([0, 1], ["m1->m2", "m2->m1"], [3, 40], [30, 70], [401.5, 399.25], [2.5, 2.75], 50.0, 400.0)
-    store.save(tmp_path, "carpet", {"GPR": learner}, {"GPR": [passes]})
+    store.save(tmp_path, "carpet", {"GPR": learner})
+    keys = ["carpet", False, 50.0, 50.0, "iam", "raw"]
+    passes = store.PassesFile(tmp_path, keys)
+    passes.append("GPR", 0, "m1->m2", 401.5, 2.5)
+    passes.close()
+    again = store.PassesFile(tmp_path, keys)  # a later run continues the file and the numbering
+    assert again.counts["GPR"] == 1
+    again.append("GPR", 1, "m2->m1", 399.25, 2.75)
+    again.close()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["models.sqlite", "passes.csv"]  # no temp files
+    keys_text = {"floor": "carpet", "periodic": "false", "u": "50", "r": "50", "learner": "iam", "feed": "raw"}
     assert read_passes(tmp_path / "passes.csv") == [
-        {"robot": "GPR", "index": "0", "direction": "m1->m2", "d_px": "401.5", "duration_s": "2.5"},
-        {"robot": "GPR", "index": "1", "direction": "m2->m1", "d_px": "399.25", "duration_s": "2.75"}]
+        {"robot": "GPR", **keys_text, "index": "0", "direction": "m1->m2", "d_px": "401.5", "duration_s": "2.5"},
+        {"robot": "GPR", **keys_text, "index": "1", "direction": "m2->m1", "d_px": "399.25", "duration_s": "2.75"}]
     resumed = store.load_learner(tmp_path, "GPR", "carpet", make_learner("iam"))
     assert resumed.correction.tolist() == learner.correction.tolist() and resumed.count.tolist() == [1]
     assert store.load_learner(tmp_path, "GPR", "pvc", make_learner("iam")).batch_shape is None  # other floor

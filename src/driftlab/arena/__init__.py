@@ -2,7 +2,7 @@
 
 from driftlab.arena.metrics import PassMetrics, metrics_of, pass_metrics
 from driftlab.arena.outliers import SPHERO_TOP_SPEED_PX_S, OutlierFilter
-from driftlab.arena.passes import DIRECTIONS, Passes, detect_passes
+from driftlab.arena.passes import DIRECTIONS, PASS_COLUMNS, Passes, detect_passes
 from driftlab.arena.track import Track
 from driftlab.arena.trajectory import (
     DEFAULT_CONTROL_POINTS_PX,
@@ -19,6 +19,7 @@ __all__ = [
     "M2_PX",
     "SPHERO_TOP_SPEED_PX_S",
     "OutlierFilter",
+    "PASS_COLUMNS",
     "PassMetrics",
     "Passes",
     "Track",

@@ -24,6 +24,11 @@ from driftlab.errors import DriftlabError
 DIRECTIONS = ("m1->m2", "m2->m1")
 """The two directions a pass can take."""
 
+PASS_COLUMNS = ["robot", "floor", "periodic", "u", "r", "learner", "feed", "index", "direction", "d_px",
+                "duration_s"]
+"""The columns of every ``passes.csv`` driftlab writes (simulated arena, live runs, ROS): the
+run's keys, then one pass."""
+
 _ARRAY_FIELDS = ("index", "direction", "start_sample", "end_sample", "d_px", "duration_s")
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from driftlab.arena.metrics import PassMetrics, metrics_of
+from driftlab.arena.passes import PASS_COLUMNS
 from driftlab.errors import DriftlabError
 from driftlab.experiments.arena_sim import ArenaResult, ArenaRun, simulate_arena
 from driftlab.output import write_results
@@ -62,8 +63,6 @@ MOTION_SETTINGS = (("PGW", "ideal", 50), ("PGW", "pvc", 50), ("PGW", "pvc", 100)
 
 ARENA_COLUMNS = ["robot", "floor", "periodic", "u", "r", "learner", "feed", "samples", "removed",
                  "mu_d", "sigma_d", "mae", "mu_t"]
-PASS_COLUMNS = ["robot", "floor", "periodic", "u", "r", "learner", "feed", "index", "direction",
-                "d_px", "duration_s"]
 MOTION_COLUMNS = ["robot", "floor", "distance_cm", "n", "mu_x", "mu_y", "sigma_x", "sigma_y",
                   "median_x", "median_y"]
 

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from driftlab.arena.passes import PASS_COLUMNS
 from driftlab.arena.stream import PassStream
 from driftlab.arena.trajectory import Trajectory, default_trajectory
 from driftlab.controller import Controller, ControllerParams
@@ -47,7 +48,6 @@ from driftlab.output import write_text_atomic
 from driftlab.robots_file import load_robots_file
 from driftlab.tables import format_value
 
-PASS_COLUMNS = ["robot", "floor", "periodic", "u", "r", "learner", "feed", "index", "direction", "d_px", "duration_s"]
 STATUS_INTERVAL_S = 0.5
 
 

@@ -7,9 +7,9 @@ command per position, so a robot the camera has lost gets none and the driver's
 ``cmd_vel`` timeout stops it.  Each robot has its own learner (a
 :class:`~driftlab.learners.bank.LearnerBank` of one learner per robot).
 
-After every error sample the robot's learner is saved, and after every completed pass
-(thesis §6.2, :func:`driftlab.arena.detect_passes`) the run's passes, through
-:mod:`driftlab.ros.store`, *before* anything about them is published: a sample that was
+After every error sample the robot's learner is saved, and every completed pass (thesis §6.2,
+:class:`driftlab.arena.stream.PassStream`, impossible ones removed) is appended to
+``passes.csv``, through :mod:`driftlab.ros.store`, *before* anything about them is published: a sample that was
 published is on disk, whenever the node is killed.  On shutdown (SIGINT, the master gone)
 it first commands every robot to stop.
 
@@ -39,10 +39,10 @@ import rospkg
 import rospy
 from geometry_msgs.msg import PointStamped, PoseArray, Twist, Vector3Stamped
 
-from driftlab.arena import Passes, Track, Trajectory, detect_passes
+from driftlab.arena import Track, Trajectory, detect_passes
+from driftlab.arena.stream import PassStream
 from driftlab.controller import Controller, ControllerParams
 from driftlab.errors import DriftlabError
-from driftlab.geometry import norm
 from driftlab.learners import Learner, make_learner
 from driftlab.learners.bank import LearnerBank
 from driftlab.ros import node, store
@@ -72,38 +72,6 @@ def controller_params() -> ControllerParams:
     return ControllerParams(**values)
 
 
-class _PassLog:
-    """One robot's passes, found as its track grows.
-
-    Only the track since the end of the last pass is kept: a pass starts at the last sample
-    inside one measurement region and ends at the first inside the other (thesis §6.2), so the
-    next pass lies wholly after the last one's end, and detecting it there finds what
-    detection on the whole track would.
-    """
-
-    def __init__(self) -> None:
-        self.passes: list[Passes] = []
-        self.count = 0
-        self._time_s: list[float] = []
-        self._xy: list[tuple[float, float]] = []
-
-    def add(self, time_s: float, x_px: float, y_px: float, trajectory: Trajectory, radius_px: float) -> bool:
-        """Append a sample; True when it completed a pass."""
-        self._time_s.append(time_s)
-        self._xy.append((x_px, y_px))
-        xy = np.array((x_px, y_px))
-        if min(norm(xy - trajectory.m1_px), norm(xy - trajectory.m2_px)) > radius_px:
-            return False  # a pass can only end inside a measurement region
-        found = detect_passes(Track(self._time_s, self._xy), trajectory, radius_px)
-        if not len(found):
-            return False
-        self.passes.append(dataclasses.replace(found, index=found.index + self.count))
-        self.count += len(found)
-        end = int(found.end_sample[-1])
-        del self._time_s[:end], self._xy[:end]
-        return True
-
-
 class SpheroCalc:
     def __init__(self) -> None:
         self.robots = node.robots()
@@ -119,7 +87,10 @@ class SpheroCalc:
         self._stopped = False
         self._last_stamp = [rospy.Time()] * len(self.robots)
         self._target = [None] * len(self.robots)
-        self._passes = [_PassLog() for _ in self.robots]
+        self._stream: PassStream | None = None
+        self._passes = store.PassesFile(self.model_dir, [self.floor, self.params.periodic_calibration,
+                                                         self.params.update_distance_px, self.params.radius_px,
+                                                         self.bank.learners[0].name, self.params.feed])
 
         def publishers(name: str, kind: type, latch: bool = False) -> list[rospy.Publisher]:
             return [rospy.Publisher(topic(r, name), kind, queue_size=10, latch=latch) for r in self.robots]
@@ -166,6 +137,8 @@ class SpheroCalc:
             return
         with self._lock:
             self.controller = Controller(self.params, trajectory, self.bank, len(self.robots))
+            self._stream = PassStream(trajectory, self.params.radius_px, len(self.robots))
+            self._stream.count[:] = [self._passes.counts[r] for r in self.robots]
             self._trajectory = trajectory
         rospy.loginfo(f"driving {len(targets)} targets")
 
@@ -196,12 +169,12 @@ class SpheroCalc:
             self._target[i] = target
             self._target_pub[i].publish(position_msg(stamp, *target))
 
-        passed = self._passes[i].add(time_s, x_px, y_px, self._trajectory, self.params.radius_px)
+        done = self._stream.update(time_s, positions, valid)
+        for k in np.flatnonzero(~done.impossible):  # impossible ones: a tracking jump (thesis §6.2)
+            self._passes.append(self.robots[i], done.index[k], done.direction[k], done.d_px[k], done.duration_s[k])
+        if step.sampled[i]:
+            store.save(self.model_dir, self.floor, {self.robots[i]: self.bank.learners[i]})
         sampled = bool(step.sampled[i])
-        if sampled or passed:
-            robot = self.robots[i]
-            store.save(self.model_dir, self.floor, {robot: self.bank.learners[i]} if sampled else {},
-                       {r: log.passes for r, log in zip(self.robots, self._passes)} if passed else None)
         if sampled:
             self._raw_pub[i].publish(vector_msg(stamp, *step.raw_error_px[i]))
             self._residual_pub[i].publish(vector_msg(stamp, *step.residual_error_px[i]))
