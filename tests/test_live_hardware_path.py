@@ -118,7 +118,9 @@ def test_lost_track_sends_a_stop_within_the_timeout(tmp_path, robots, emulated):
     assert first <= 7.0 + 0.6 + DT  # the loop stops it once it has been lost for 0.6 s
     assert all(speed == 0 for t, speed in commanded if first <= t < 11.0)
     drives = e.drives(0)
-    received = next(d for d in drives if d.time_s >= 7.0 and d.args["speed"] == 0)
+    # a command reaches the robot no earlier than the loop sent it: the first stop at or after
+    # the loop's decision is that decision
+    received = next(d for d in drives if d.time_s >= first and d.args["speed"] == 0)
     assert received.time_s <= first + 0.3  # and the stop reaches the robot over spherov2's link
     assert all(d.args["speed"] == 0 for d in drives if received.time_s <= d.time_s < 11.0)
 

@@ -271,7 +271,8 @@ def test_graph_learns_saves_and_stops_when_the_controller_is_killed(master, tmp_
         # Nothing published was lost: the saved learner holds every published sample ...
         saved = learner_from_dict(saved_model(models, robot, "carpet"))
         corrections = probe.messages(f"/{ns}/correction")
-        assert int(saved.count[0]) in (len(corrections), len(corrections) + 1)
+        # (saved before published: at most a sample or two in flight to the probe at the kill)
+        assert len(corrections) <= int(saved.count[0]) <= len(corrections) + 2
         # ... and passes.csv every pass completed before the kill.
         saved_passes = [row for row in read_passes(models / "passes.csv") if row["robot"] == robot]
         before = time_s <= killed_at[robot]
