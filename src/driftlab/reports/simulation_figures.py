@@ -17,7 +17,6 @@ from driftlab.experiments.simulation import (
     TRAINING_SIZES,
     SimulationStudy,
     closed_loop_drifts,
-    environment_schedule,
 )
 from driftlab.noise import Gaussian, get_preset
 from driftlab.reports.plotting import pyplot, save
@@ -184,7 +183,3 @@ def _closed_loop(plt, study: SimulationStudy, folder: Path) -> str:
                  "residual-fed AIA/IAM half of it, periodic ATC alternates")
     return save(fig, folder / "closed_loop.png")
 
-
-def environment_segment_labels() -> list[str]:
-    """Labels of the changing environment's segments."""
-    return [m.label for m in environment_schedule().models]

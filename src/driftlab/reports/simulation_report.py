@@ -91,9 +91,8 @@ def render_report(study: SimulationStudy, figures: dict[str, str] | None) -> str
         fig("noise_pdfs", "The ten distributions (Fig. 5.1)"),
     ]
     t = study.training_size
-    cols = list(t.columns)
     for mu, sigma in DISTRIBUTIONS:
-        rows = [r for r in t.rows if r[cols.index("mu")] == mu and r[cols.index("sigma")] == sigma]
+        rows = t.where(mu=mu, sigma=sigma).rows
         out += [f"**N({mu:g}, {sigma:g})** — σ/√|M| = " +
                 ", ".join(f"{sigma / np.sqrt(s):.2f}" for s in TRAINING_SIZES), "",
                 _stats_table(t, rows, "memory_size", "\\|M\\|"), ""]
@@ -113,9 +112,8 @@ def render_report(study: SimulationStudy, figures: dict[str, str] | None) -> str
     out += ["## 2. Changing distortion (thesis §5.2.2)", "",
             f"ATC (|M| = 30), AIA (α = 0.5) and IAM (α = 0.1) after {LEARNING_ITERATIONS} learning "
             "iterations on the same ten distributions.", ""]
-    cols = list(d.columns)
     for mu, sigma in DISTRIBUTIONS:
-        rows = [r for r in d.rows if r[cols.index("mu")] == mu and r[cols.index("sigma")] == sigma]
+        rows = d.where(mu=mu, sigma=sigma).rows
         out += [f"**N({mu:g}, {sigma:g})**", "", _stats_table(d, rows, "learner", "learner"), ""]
     out += ["| learner | accepted at 1 % | accepted at 10 % | thesis, 10 % | expected σ_c at σ = 7 |",
             "|---|---|---|---|---|"]
