@@ -141,3 +141,59 @@ def test_the_floors_heading_noise_wobbles_a_slow_robot_more_than_a_fast_one():
     for measured, expected in wobble.values():
         assert measured == pytest.approx(expected, rel=0.15)
     assert wobble[26][0] > 3 * wobble[51][0]
+
+
+def test_the_heading_noise_saturates_below_its_saturation_speed():
+    """Below ``heading_noise_saturation_cm_s`` the noise stops growing: at 7.8 cm/s its scale is
+    (20/10)² = 4 with the default saturation of 10 cm/s and 1 at 20 cm/s, so the heading wobble
+    noise·scale/√(2K) is four times smaller; a one-second roll from rest (the calibration roll of
+    thesis §6.1.3) then ends closer to the heading it was sent along."""
+    noise, gain = 10.0, 2.0
+    wobble, roll_error = {}, {}
+    for saturation in (10.0, 20.0):
+        floor = Surface("pile", 1.0, heading_noise_deg_sqrt_s=noise, heading_noise_saturation_cm_s=saturation)
+        model = SpheroModel([RobotParams(heading_gain_per_s=gain, max_accel_cm_s2=1000.0)] * 400, floor,
+                            np.random.default_rng(5))
+        model.roll(0.0, 10)  # 7.8 cm/s, below both saturation speeds
+        samples = []
+        for k in range(1500):
+            model.step(0.02)
+            if k >= 300 and k % 25 == 0:
+                samples.append(np.degrees(np.angle(np.exp(1j * model.heading_rad))))
+        scale = (20.0 / saturation) ** 2
+        wobble[saturation] = (np.std(samples), noise * scale / np.sqrt(2 * gain))
+        carpet = Surface("carpet-like", 0.85, stiction_speed_cm_s=8.0, heading_noise_deg_sqrt_s=27.0,
+                         heading_noise_saturation_cm_s=saturation)
+        model = SpheroModel([RobotParams()] * 400, carpet, np.random.default_rng(6))
+        model.roll(0.0, 40)
+        for _ in range(50):
+            model.step(0.02)
+        model.stop()
+        while model.moving.any():
+            model.step(0.02)
+        p = model.position_cm
+        roll_error[saturation] = np.degrees(np.arctan2(p[:, 1], p[:, 0])).std()
+    for measured, expected in wobble.values():
+        assert measured == pytest.approx(expected, rel=0.15)
+    assert roll_error[20.0] < 0.7 * roll_error[10.0]
+    with pytest.raises(DriftlabError, match="heading_noise_saturation_cm_s"):
+        Surface(heading_noise_saturation_cm_s=0.5)
+
+
+def test_a_sagging_battery_slows_the_robot_as_it_discharges():
+    """``battery_speed_sag``: the speed a command gives is ∝ 1 − sag·(1 − charge), so at half
+    charge a sag of 0.2 rolls 10 % slower; without sag the speed does not depend on the charge
+    (above the fade fraction)."""
+    speeds = {}
+    for sag in (0.0, 0.2):
+        model = SpheroModel([RobotParams(battery_speed_sag=sag, max_accel_cm_s2=1000.0)] * 2, FLOOR,
+                            np.random.default_rng(0), battery_fraction=[1.0, 0.5])
+        model.roll(0.0, 100)
+        for _ in range(20):
+            model.step(0.01)
+        speeds[sag] = model.speed_cm_s
+    full, half = speeds[0.2]
+    assert speeds[0.0][0] == pytest.approx(speeds[0.0][1], rel=1e-3)
+    assert half / full == pytest.approx(0.9, rel=2e-3)
+    with pytest.raises(DriftlabError, match="battery_speed_sag"):
+        RobotParams(battery_speed_sag=0.6)

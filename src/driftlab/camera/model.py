@@ -36,6 +36,8 @@ import numpy as np
 import numpy.typing as npt
 
 from driftlab.errors import DriftlabError
+from driftlab.kernel import fused
+from driftlab.noise.counter import is_counter_streams
 from driftlab.sphero import ARENA_PX_PER_CM
 from driftlab.validate import check_int, check_number
 
@@ -118,7 +120,12 @@ class CameraModel:
             positions_cm: true positions in arena cm, shape (N, 2) for one frame of N
                 robots, or any (..., 2), e.g. (N, T, 2) for T frames at once.  Finite.
             rng: the only source of randomness.  Every call draws the same amount from it
-                whatever happens, so equal seeds give equal outputs.
+                whatever happens, so equal seeds give equal outputs.  Counter-based streams
+                (:class:`~driftlab.experiments.run_streams.RunStreams`, one frame per call) are
+                drawn at the named sites ``camera.drop``, ``camera.reflect``, ``camera.noise``
+                and ``camera.reflection_xy`` / ``camera.spot``, and for ``(N, 2)`` positions
+                by the fused kernel (:mod:`driftlab.camera.model_kernel`) unless
+                ``DRIFTLAB_KERNEL=numpy``, with the same numbers.
 
         Returns:
             ``(positions_px, valid)``: detections in px with shape (..., 2), NaN where not
@@ -130,23 +137,50 @@ class CameraModel:
             raise DriftlabError(
                 f"positions_cm has shape {true_cm.shape}: expected (N, 2) or (..., 2)"
             )
+        counter = is_counter_streams(rng)
+        if counter and true_cm.ndim == 2 and fused():
+            out = self._observe_fused(true_cm, rng)
+            if out is not None:
+                return out
         if not np.all(np.isfinite(true_cm)):
             raise DriftlabError("positions_cm contains NaN or infinity: expected finite positions")
         true_px = self.cm_to_px(true_cm)
         shape = true_px.shape[:-1]
 
-        dropped = rng.random(shape) < self.drop_probability
-        reflected = rng.random(shape) < self.reflection_probability
-        noise_px = rng.normal(0.0, self.noise_std_px, true_px.shape)
+        def site(name: str) -> dict[str, str]:
+            return {"site": name} if counter else {}
+
+        dropped = rng.random(shape, **site("camera.drop")) < self.drop_probability
+        reflected = rng.random(shape, **site("camera.reflect")) < self.reflection_probability
+        noise_px = rng.normal(0.0, self.noise_std_px, true_px.shape, **site("camera.noise"))
         if self.reflection_spots_px is None:
-            reflection_px = rng.uniform((0.0, 0.0), (self.width_px, self.height_px), true_px.shape)
+            reflection_px = rng.uniform((0.0, 0.0), (self.width_px, self.height_px), true_px.shape,
+                                        **site("camera.reflection_xy"))
         else:
             spots = np.asarray(self.reflection_spots_px)
-            reflection_px = spots[rng.integers(len(spots), size=shape)]
+            reflection_px = spots[rng.integers(len(spots), size=shape, **site("camera.spot"))]
 
         valid = self._in_image(true_px) & ~dropped
         detected_px = np.where(reflected[..., None], reflection_px, true_px) + noise_px
         return np.where(valid[..., None], detected_px, np.nan), valid
+
+    def _observe_fused(self, true_cm: np.ndarray, rng: object) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`observe` of ``(N, 2)`` positions in the kernel; None (the NumPy path decides) if
+        the batch is not the streams' or a position is not finite."""
+        import driftlab.camera.model_kernel as model_kernel
+
+        keys = [rng.site_keys(name) for name in model_kernel.SITES]  # type: ignore[attr-defined]
+        if keys[0].shape[0] != true_cm.shape[0]:
+            return None
+        spotted = self.reflection_spots_px is not None
+        spots = np.asarray(self.reflection_spots_px if spotted else np.zeros((0, 2)), dtype=float)
+        out = np.empty((true_cm.shape[0], 2))
+        valid = np.empty(true_cm.shape[0], dtype=bool)
+        ok = model_kernel.observe(np.ascontiguousarray(true_cm, dtype=float), rng.frame,  # type: ignore[attr-defined]
+                                  *keys, float(self.px_per_cm), float(self.width_px), float(self.height_px),
+                                  float(self.noise_std_px), float(self.drop_probability),
+                                  float(self.reflection_probability), spotted, spots, out, valid)
+        return (out, valid) if ok else None
 
     def _in_image(self, positions_px: np.ndarray) -> np.ndarray:
         """(...,) mask of positions (..., 2) px inside the image [0, width] × [0, height]."""

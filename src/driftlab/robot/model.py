@@ -21,9 +21,9 @@ One :meth:`SpheroModel.step` of length ``dt`` advances all N robots with NumPy o
 1. battery: ``charge −= (idle + (1 − idle)·s/255)·dt/runtime`` (see
    :class:`~driftlab.robot.params.RobotParams`); at 0 the robot stops for good; below the fade
    fraction the speed and acceleration limits scale with ``fade = charge/fade_fraction``;
-2. target speed ``v* = s·(200/255)·speed_gain·speed_factor`` (Eq. 4.1–4.3; the speed law and the
-   range 0–255 are in :mod:`driftlab.sphero`), 0 below the floor's
-   stiction speed, at most ``fade·255·(200/255)·speed_gain·speed_factor``;
+2. target speed ``v* = s·(200/255)·speed_gain·speed_factor·(1 − sag·(1 − charge))`` (Eq. 4.1–4.3;
+   the speed law and the range 0–255 are in :mod:`driftlab.sphero`; ``sag`` the battery's
+   ``battery_speed_sag``), 0 below the floor's stiction speed, at most that with ``s = 255·fade``;
 3. breakaway: a robot at rest asked to move waits an exponential dead time (the floor's grip
    delay, slip) and, when the shell grips, its heading jumps by a normal kick (lateral scatter);
 4. speed: ``v ← v + clip(v* − v, −a·dt, fade·a·dt)``, the bounded acceleration; the distance
@@ -37,10 +37,20 @@ One :meth:`SpheroModel.step` of length ``dt`` advances all N robots with NumPy o
    discretised exactly, ``Δψ_c = clip(radians(wrap(h* − h))·(1 − e^{−K·dt}), ±ω_max·dt)``, plus
    the wheel-mismatch turn ``Δψ_d = −mismatch/track·ds`` (curvature, so the path of a robot
    without heading control is a circle of radius ``track/|mismatch|`` whatever its speed), plus
-   the floor's heading noise ``radians(noise)·min((20/v)², 4)·√dt·Z`` at ground speed ``v`` cm/s
-   (drawn only on floors that have it);
+   the floor's heading noise ``radians(noise)·min((20/v)², (20/v_sat)²)·√dt·Z`` at ground speed
+   ``v`` cm/s, ``v_sat`` the floor's ``heading_noise_saturation_cm_s`` (drawn only on floors that
+   have it);
 7. position: ``p += ds·(cos, sin)(ψ + Δψ/2) + noise``, the midpoint heading, so a circle of
-   radius ``R`` is followed with a radius error below ``R·Δψ²/24`` per step.
+   radius ``R`` is followed with a radius error below ``R·Δψ²/24`` per step (cos and sin by
+   :func:`driftlab.robot.trig.cos_sin`, which the fused kernel inlines).
+
+Implementations: this module's NumPy code is the definition; with counter-based streams
+(:class:`~driftlab.experiments.run_streams.RunStreams`) :meth:`SpheroModel.step`, ``roll`` and
+``stop`` run the fused loop of :mod:`driftlab.robot.model_kernel` instead (unless
+``DRIFTLAB_KERNEL=numpy``), which gives the same numbers bit for bit: every draw has a named
+site (``robot.slip``, ``robot.position_noise``, …), and its value depends on the run, the site
+and the frame only.  With a plain ``numpy.random.Generator`` the NumPy code runs, drawing in
+the order it always did.
 """
 
 from __future__ import annotations
@@ -51,7 +61,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from driftlab.errors import DriftlabError
+from driftlab.kernel import fused
+from driftlab.noise.counter import is_counter_streams
 from driftlab.robot.params import HEADING_NOISE_SPEED_CM_S, RobotParams, Surface, stack
+from driftlab.robot.trig import cos_sin
 from driftlab.sphero import CM_S_PER_SPEED_UNIT, SPEED_MAX, SPEED_MIN
 from driftlab.validate import check_number, check_numbers
 
@@ -78,19 +91,26 @@ def wrap_deg(angle_deg: ArrayLike) -> NDArray[np.float64]:
     return (np.asarray(angle_deg, dtype=float) + 180.0) % 360.0 - 180.0
 
 
+def _normals(rng: np.random.Generator, size: int | tuple[int, ...], site: str) -> NDArray[np.float64]:
+    """Standard normals from ``rng``, named ``site`` if it is a set of counter-based streams."""
+    return rng.standard_normal(size, site=site) if is_counter_streams(rng) else rng.standard_normal(size)
+
+
 def rcs_drift_rad(
-    rate_deg_min: ArrayLike, random_walk_deg_sqrt_min: ArrayLike, dt_s: ArrayLike, rng: np.random.Generator
+    rate_deg_min: ArrayLike, random_walk_deg_sqrt_min: ArrayLike, dt_s: ArrayLike, rng: np.random.Generator,
+    site: str = "robot.rcs_walk",
 ) -> NDArray[np.float64]:
     """Change of the RCS-to-arena offset over ``dt_s`` seconds, radians (thesis §1, §6.3.2).
 
     ``Δoffset = radians(rate·dt/60 + walk·√(dt/60)·Z)`` with ``Z ~ N(0, 1)``: a deterministic
     drift (deg/min) plus a random walk (deg/√min); positive is clockwise on the screen.  The
-    arguments broadcast against each other; one standard normal is drawn per element.
+    arguments broadcast against each other; one standard normal is drawn per element (from the
+    draw site ``site`` of counter-based streams).
     """
     arrays = (np.asarray(a, dtype=float) for a in (rate_deg_min, random_walk_deg_sqrt_min, dt_s))
     rate, walk, dt = np.broadcast_arrays(*arrays)
     minutes = dt / 60.0
-    return np.radians(rate * minutes + walk * np.sqrt(minutes) * rng.standard_normal(rate.shape))
+    return np.radians(rate * minutes + walk * np.sqrt(minutes) * _normals(rng, rate.shape, site))
 
 
 class SpheroModel:
@@ -99,7 +119,11 @@ class SpheroModel:
     Args:
         params: one :class:`RobotParams` per robot (N of them).
         surface: the floor, one for all robots or one per robot.
-        rng: the only source of randomness; the same seed gives identical trajectories.
+        rng: the only source of randomness; the same seed gives identical trajectories.  A
+            plain ``numpy.random.Generator`` runs the NumPy step; counter-based streams
+            (:class:`~driftlab.experiments.run_streams.RunStreams`, one frame per step) run the
+            fused kernel (:mod:`driftlab.robot.model_kernel`) unless ``DRIFTLAB_KERNEL=numpy``,
+            with the same numbers.
         position_cm: ``(N, 2)`` start positions in the arena frame, cm (default: all at 0).
         heading_rad: ``(N,)`` arena headings at power-on, radians from +x toward +y (default 0).
             This is also the initial RCS offset: RCS 0 points where the robot faced.
@@ -138,13 +162,13 @@ class SpheroModel:
         self._gripping = np.zeros(n, dtype=bool)
         self._grip_left_s = np.zeros(n)
         self._pending_kick_rad = np.zeros(n)
-        self._slip_state = rng.standard_normal(n)
+        self._slip_state = _normals(rng, n, "robot.slip_init")
         self._time_s = 0.0
         self._wobbly = bool(self._floor["heading_noise_deg_sqrt_s"].any())
         spread = self._robot["rcs_drift_sd_deg_min"]
         self._drift_rate = self._robot["rcs_drift_deg_min"].copy()
         if spread.any():
-            self._drift_rate += spread * rng.standard_normal(n)
+            self._drift_rate += spread * _normals(rng, n, "robot.drift_rate")
         # Commands in flight (latency): slots oldest → newest, the time each was given.
         self._latency = self._robot["command_latency_s"]
         self._delayed = bool(self._latency.any())
@@ -154,6 +178,10 @@ class SpheroModel:
         self._queue_t = np.full(_QUEUE, -np.inf)
         self._head = _QUEUE - 1
         self._applied_t = -np.inf  # uniform latency: the time of the command in force
+        self._counter = is_counter_streams(rng)
+        self._stepped_frame = -1  # counter streams: the frame of the last step
+        self._kernel: dict[str, np.ndarray] = {}  # fused: parameter matrices and stream keys
+        self._wrapped_offset: NDArray[np.float64] | None = None
 
     def set_surfaces(self, surface: Surface | Sequence[Surface], mask: ArrayLike | None = None) -> None:
         """Put the robots (those of ``mask``, default all) on another floor from now on — a run
@@ -167,6 +195,7 @@ class SpheroModel:
         for name, values in self._floor.items():
             values[chosen] = new[name][chosen]
         self._wobbly = bool(self._floor["heading_noise_deg_sqrt_s"].any())
+        self._kernel.pop("floor", None)  # (and the step factors with it)
 
     # -- commands (the Sphero's own API, RCS degrees clockwise) --------------------------------
 
@@ -175,6 +204,8 @@ class SpheroModel:
 
         Both broadcast to ``(N,)``; ``mask`` (N,) selects the robots commanded (default all).
         """
+        if self._counter and fused() and self._roll_fused(heading_deg_cw, speed, mask, stop=False):
+            return
         heading = self._array("heading_deg_cw", heading_deg_cw, (self._n,))
         speed_value = check_speed(self._array("speed", speed, (self._n,)))
         m = self._mask(mask)
@@ -188,11 +219,34 @@ class SpheroModel:
 
     def stop(self, mask: ArrayLike | None = None) -> None:
         """Sphero stop: speed 0 at the current commanded heading; the robot brakes at its acceleration bound."""
+        if self._counter and fused() and self._roll_fused(None, None, mask, stop=True):
+            return
         m = self._mask(mask)
         if not self._delayed:
             self._command_speed[m] = 0.0
             return
         self._enqueue()[1][m] = 0.0
+
+    def _roll_fused(self, heading_deg_cw: ArrayLike | None, speed: ArrayLike | None, mask: ArrayLike | None,
+                    stop: bool) -> bool:
+        """:meth:`roll` / :meth:`stop` in the kernel, for ``(N,)`` float arrays; False (nothing
+        done) for anything else or a bad value, which the NumPy path then reports."""
+        import driftlab.robot.model_kernel as model_kernel
+
+        n = self._n
+        if stop:
+            heading = speed_value = np.empty(0)
+        else:
+            heading, speed_value = (np.asarray(a) for a in (heading_deg_cw, speed))
+            if heading.shape != (n,) or speed_value.shape != (n,) or heading.dtype != np.float64 \
+                    or speed_value.dtype != np.float64:
+                return False
+        m = np.empty(0, dtype=bool) if mask is None else self._mask(mask)
+        if self._delayed:
+            deg, spd = self._enqueue()
+        else:
+            deg, spd = self._command_deg, self._command_speed
+        return bool(model_kernel.roll(heading, speed_value, m, mask is not None, stop, deg, spd))
 
     def _enqueue(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """A queue slot for a command given now, holding each robot's newest command; returns
@@ -215,6 +269,13 @@ class SpheroModel:
         """Put in force, per robot, the newest queued command whose latency has passed by the
         middle of the coming step."""
         now = self._time_s + 0.5 * dt_s + 1e-9
+        if self._uniform_latency and self._counter and fused():
+            import driftlab.robot.model_kernel as model_kernel
+
+            self._applied_t = model_kernel.apply_due_uniform(
+                self._queue_deg, self._queue_speed, self._queue_t, float(self._latency[0]), now, self._applied_t,
+                self._command_deg, self._command_speed)
+            return
         if self._uniform_latency:
             due = np.isfinite(self._queue_t) & (self._queue_t + self._latency[0] <= now)
             if due.any():
@@ -223,6 +284,12 @@ class SpheroModel:
                     self._applied_t = self._queue_t[newest]
                     self._command_deg = self._queue_deg[newest].copy()
                     self._command_speed = self._queue_speed[newest].copy()
+            return
+        if self._counter and fused():
+            import driftlab.robot.model_kernel as model_kernel
+
+            model_kernel.apply_due(self._queue_deg, self._queue_speed, self._queue_t, self._latency, now,
+                                   self._command_deg, self._command_speed)
             return
         due = np.isfinite(self._queue_t)[:, None] & (self._queue_t[:, None] + self._latency[None, :] <= now)
         any_due = due.any(axis=0)
@@ -240,15 +307,26 @@ class SpheroModel:
         m = self._mask(mask)
         self._offset[m] = self._psi[m]
         self._command_deg[m] = 0.0
+        self._wrapped_offset = None
 
     # -- dynamics -------------------------------------------------------------------------------
 
     def step(self, dt_s: float) -> None:
         """Advance all robots by ``dt_s`` seconds (the seven stages of the module docstring)."""
-        check_number("dt_s", dt_s, low=0.0, low_open=True, unit="s")
+        if dt_s != self._kernel.get("checked_dt"):  # (NaN is never equal: always checked)
+            check_number("dt_s", dt_s, low=0.0, low_open=True, unit="s")
+            self._kernel["checked_dt"] = dt_s
         r, f, n = self._robot, self._floor, self._n
+        self._wrapped_offset = None
+        if self._counter:
+            if self._rng.frame == self._stepped_frame:
+                raise DriftlabError("SpheroModel.step twice in one frame of its streams: tick() them between steps")
+            self._stepped_frame = self._rng.frame
         if self._delayed:
             self._apply_due_commands(dt_s)
+        if self._counter and fused():
+            self._step_fused(dt_s)
+            return
 
         # 1. battery
         draw = r["battery_idle_draw"] + (1.0 - r["battery_idle_draw"]) * self._command_speed / SPEED_MAX
@@ -256,8 +334,9 @@ class SpheroModel:
         self._alive &= self._charge > 0
         fade = np.minimum(self._charge / r["battery_fade_fraction"], 1.0)
 
-        # 2. target ground speed (Eq. 4.1–4.3), stiction and the fading battery
-        cm_s_per_unit = CM_S_PER_SPEED_UNIT * r["speed_gain"] * f["speed_factor"]
+        # 2. target ground speed (Eq. 4.1–4.3), the sagging battery, stiction and the fading battery
+        cm_s_per_unit = CM_S_PER_SPEED_UNIT * r["speed_gain"] * f["speed_factor"] * (
+            1.0 - r["battery_speed_sag"] * (1.0 - self._charge))
         v_command = self._command_speed * cm_s_per_unit
         v_target = np.where(self._alive & (v_command >= f["stiction_speed_cm_s"]), v_command, 0.0)
         v_target = np.minimum(v_target, fade * SPEED_MAX * cm_s_per_unit)
@@ -266,8 +345,8 @@ class SpheroModel:
         #    robot starts, so the kick does not depend on the step in which the shell grips
         start = self._alive & (self._v == 0) & (v_target > 0) & ~self._gripping
         if start.any():
-            delay_s = f["grip_delay_s"] * self._rng.standard_exponential(n)
-            kick_rad = np.radians(f["start_kick_deg"]) * self._rng.standard_normal(n)
+            delay_s = f["grip_delay_s"] * self._exponentials(n, "robot.grip_delay")
+            kick_rad = np.radians(f["start_kick_deg"]) * _normals(self._rng, n, "robot.start_kick")
             self._grip_left_s = np.where(start, delay_s, self._grip_left_s)
             self._pending_kick_rad = np.where(start, kick_rad, self._pending_kick_rad)
         self._grip_left_s -= dt_s
@@ -282,7 +361,7 @@ class SpheroModel:
         v_old = self._v
         self._v = np.where(self._alive, v_old + np.clip(v_target - v_old, -a * rolling_s, fade * a * rolling_s), 0.0)
         rho = np.exp(-dt_s / f["slip_correlation_s"])
-        self._slip_state = rho * self._slip_state + np.sqrt(1.0 - rho**2) * self._rng.standard_normal(n)
+        self._slip_state = rho * self._slip_state + np.sqrt(1.0 - rho**2) * _normals(self._rng, n, "robot.slip")
         ds = np.where(self._alive, 0.5 * (v_old + self._v) * rolling_s, 0.0) * self._ground_fraction()
 
         # 5. RCS drift
@@ -295,15 +374,42 @@ class SpheroModel:
         dpsi = np.where(self._alive, turn, 0.0) - r["wheel_mismatch"] / r["track_cm"] * ds
         if self._wobbly:  # the floor's heading noise while rolling, stronger the slower the shell
             ground = np.maximum(ds / dt_s, 1e-9)
-            scale = np.where(ds > 0, np.minimum((HEADING_NOISE_SPEED_CM_S / ground) ** 2, 4.0), 0.0)
-            dpsi += np.radians(f["heading_noise_deg_sqrt_s"]) * scale * np.sqrt(dt_s) * self._rng.standard_normal(n)
+            cap = (HEADING_NOISE_SPEED_CM_S / f["heading_noise_saturation_cm_s"]) ** 2
+            scale = np.where(ds > 0, np.minimum((HEADING_NOISE_SPEED_CM_S / ground) ** 2, cap), 0.0)
+            dpsi += np.radians(f["heading_noise_deg_sqrt_s"]) * scale * np.sqrt(dt_s) * _normals(
+                self._rng, n, "robot.heading_noise")
 
         # 7. position along the midpoint heading, plus process noise growing with √distance
         mid = self._psi + 0.5 * dpsi
-        noise = (r["position_noise_cm_sqrt_m"] * np.sqrt(ds / 100.0))[:, None] * self._rng.standard_normal((n, 2))
-        self._p += ds[:, None] * np.column_stack((np.cos(mid), np.sin(mid))) + noise
+        noise = (r["position_noise_cm_sqrt_m"] * np.sqrt(ds / 100.0))[:, None] * _normals(
+            self._rng, (n, 2), "robot.position_noise")
+        self._p += ds[:, None] * np.column_stack(cos_sin(mid)) + noise  # (driftlab.robot.trig: the kernel's cos, sin)
         self._psi += dpsi
         self._time_s += dt_s
+
+    def _step_fused(self, dt_s: float) -> None:
+        """The step after the latency queue, in the kernel (:mod:`driftlab.robot.model_kernel`)."""
+        import driftlab.robot.model_kernel as mk
+
+        k = self._kernel
+        if "robot" not in k:
+            k["robot"] = np.ascontiguousarray([self._robot[name] for name in mk.ROBOT_ROWS], dtype=float)
+            k["keys"] = np.ascontiguousarray([self._rng.site_keys(site) for site in mk.SITES], dtype=np.uint64)
+            k["words"] = np.empty((5, self._n), dtype=np.uint64)
+        if "floor" not in k:
+            k["floor"] = np.ascontiguousarray([self._floor[name] for name in mk.FLOOR_ROWS], dtype=float)
+            k.pop("factors", None)
+        if k.get("dt") != dt_s or "factors" not in k:
+            k["factors"], k["dt"] = mk.step_factors(self._robot, self._floor, self._drift_rate, dt_s), dt_s
+        mk.step(float(dt_s), self._rng.frame, self._wobbly, k["keys"], k["robot"], k["floor"], k["factors"],
+                self._p, self._psi, self._offset, self._charge, self._alive, self._v, self._command_deg,
+                self._command_speed, self._gripping, self._grip_left_s, self._pending_kick_rad, self._slip_state,
+                k["words"])
+        self._time_s += dt_s
+
+    def _exponentials(self, n: int, site: str) -> NDArray[np.float64]:
+        rng = self._rng
+        return rng.standard_exponential(n, site=site) if self._counter else rng.standard_exponential(n)
 
     # -- observed and true state -----------------------------------------------------------------
 
@@ -334,8 +440,13 @@ class SpheroModel:
 
     @property
     def rcs_offset_rad(self) -> NDArray[np.float64]:
-        """``(N,)`` the true arena heading of RCS 0, radians (hidden on a real robot), in [−π, π)."""
-        return (self._offset + np.pi) % (2 * np.pi) - np.pi
+        """``(N,)`` the true arena heading of RCS 0, radians (hidden on a real robot), in [−π, π).
+
+        Read-only, computed once per state (a caller may index it robot by robot)."""
+        if self._wrapped_offset is None:
+            self._wrapped_offset = (self._offset + np.pi) % (2 * np.pi) - np.pi
+            self._wrapped_offset.flags.writeable = False
+        return self._wrapped_offset
 
     @property
     def speed_cm_s(self) -> NDArray[np.float64]:

@@ -59,7 +59,13 @@ def stack(items: Sequence[Any]) -> dict[str, np.ndarray]:
     if len(items) == 0:
         raise DriftlabError("need at least one parameter set, got an empty sequence")
     names = bounds(type(items[0]))
-    return {name: np.array([getattr(item, name) for item in items], dtype=float) for name in names}
+    # N items are usually a few distinct objects repeated (a fleet's robots): a row per distinct one.
+    ids = np.fromiter(map(id, items), dtype=np.int64, count=len(items))
+    _, at, index = np.unique(ids, return_index=True, return_inverse=True)
+    distinct = [items[int(k)] for k in at]
+    table = np.array([[getattr(item, name) for name in names] for item in distinct], dtype=float)
+    rows = table[index]
+    return {name: np.ascontiguousarray(rows[:, k]) for k, name in enumerate(names)}
 
 
 @dataclass(frozen=True)
@@ -129,6 +135,11 @@ class RobotParams:
     - ``battery_fade_fraction`` (–, default 0.1, (0, 0.5]): below this charge the battery is
       reported empty and the maximum speed and acceleration fade linearly with the charge, to 0
       at empty; at empty the robot stops for good.
+    - ``battery_speed_sag`` (–, default 0, [0, 0.5]): the motors run on the battery's voltage,
+      which falls as it discharges (a lithium cell from about 4.2 V full to 3.6 V near empty), so
+      the speed a command gives falls with the charge: ``v ∝ 1 − sag·(1 − charge)`` (thesis §1:
+      "low charge means lower acceleration and speed").  In a session of straight drives the
+      later runs are a little shorter than the first, the reference (Table 4.3's x > 0).
     """
 
     speed_gain: float = _param(1.0, "", 0.5, 1.5)
@@ -145,6 +156,7 @@ class RobotParams:
     battery_runtime_min: float = _param(60.0, "min", 0.0, 600.0, open_low=True)
     battery_idle_draw: float = _param(0.2, "", 0.0, 1.0)
     battery_fade_fraction: float = _param(0.1, "", 0.0, 0.5, open_low=True)
+    battery_speed_sag: float = _param(0.0, "", 0.0, 0.5)
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -184,6 +196,14 @@ class Surface:
       orbiting a target slowly it is what lets a robot that cannot quite reach the target
       region fall into it after a while instead of circling for ever (docs/arena.md,
       "Circling").
+    - ``heading_noise_saturation_cm_s`` (cm/s, default 10, [1, 20]): below this ground speed the
+      heading noise stops growing: its scale is ``(20/max(v, saturation))²``, at most
+      ``(20/saturation)²`` (4 at the default 10 cm/s, 1 at 20 cm/s).  It matters while the robot
+      accelerates from rest, above all in the calibration roll (thesis §6.1.3): a shell turned
+      hard at walking pace in its first few centimetres ends the roll off its heading, and the
+      calibration takes that as the heading offset γ.  The thesis's Default robots measure
+      404–408 px (σ 13–18) at r = 50 with periodic calibration (Table 6.7), which needs
+      calibrations good to a few degrees: the arena fit puts the carpet's saturation near 20 cm/s.
     - ``start_kick_deg`` (deg, default 0, [0, 90]): lateral scatter.  When the shell grips, the
       robot's heading jumps by a normal random angle of this standard deviation; the gyro sees
       it and the heading controller turns it back, leaving a lateral offset of about
@@ -199,6 +219,7 @@ class Surface:
     slip_correlation_s: float = _param(10.0, "s", 0.0, 600.0, open_low=True)
     heading_noise_deg_sqrt_s: float = _param(0.0, "deg/sqrt(s)", 0.0, 90.0)
     start_kick_deg: float = _param(0.0, "deg", 0.0, 90.0)
+    heading_noise_saturation_cm_s: float = _param(10.0, "cm/s", 1.0, 20.0)
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -218,8 +239,8 @@ class Surface:
 SURFACES: dict[str, Surface] = {
     "ideal": Surface("ideal", 1.0, stiction_speed_cm_s=2.0, grip_delay_s=0.05, slip_sd=0.02, start_kick_deg=2.0),
     "pvc": Surface("pvc", 0.95, stiction_speed_cm_s=4.0, grip_delay_s=0.10, slip_sd=0.005, start_kick_deg=30.0),
-    "carpet": Surface("carpet", 0.85, stiction_speed_cm_s=8.0, grip_delay_s=0.06, slip_sd=0.02, start_kick_deg=9.220,
-                      heading_noise_deg_sqrt_s=27.09),
+    "carpet": Surface("carpet", 0.85, stiction_speed_cm_s=8.0, grip_delay_s=0.06, slip_sd=0.02, start_kick_deg=5.666,
+                      heading_noise_deg_sqrt_s=27.85, heading_noise_saturation_cm_s=19.28),
     "mat": Surface("mat", 0.9, stiction_speed_cm_s=6.0, grip_delay_s=0.02, slip_sd=0.03, start_kick_deg=25.0),
 }
 
