@@ -23,6 +23,21 @@ def unit(v: np.ndarray) -> np.ndarray:
     return np.where(length > 0, v / safe, np.array([1.0, 0.0]))
 
 
+def length(v: np.ndarray) -> np.ndarray:
+    """Euclidean length over the last axis as ``sqrt(x² + y²)``: :func:`norm` without ``hypot``'s
+    guard against overflow, the same to an ulp at arena scales and several times cheaper.  The
+    per-frame arena step (controller, pass stream) uses it, so that its fused kernels can
+    compute the very same numbers."""
+    return np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1])
+
+
+def direction(v: np.ndarray) -> np.ndarray:
+    """:func:`unit` with :func:`length`: ``v / |v|``, zero (or NaN) vectors give (1, 0)."""
+    size = length(v)[..., None]
+    safe = np.where(size > 0, size, 1.0)
+    return np.where(size > 0, v / safe, np.array([1.0, 0.0]))
+
+
 def perp(a: np.ndarray) -> np.ndarray:
     """``a`` turned by +90° (from +x toward +y): ``(−a_y, a_x)``."""
     return np.stack([-a[..., 1], a[..., 0]], axis=-1)

@@ -90,7 +90,8 @@ class Session:
         """Take one camera frame: ``(N, 2)`` positions (px) and ``valid`` (N,) where detected."""
         command = self.controller.update(time_s, positions_px, valid)
         passes = self.stream.update(time_s, positions_px, valid)
-        self.controller.record_passes(passes.robot)
-        kept = ~passes.impossible
-        self.last_pass_px[passes.robot[kept]] = passes.d_px[kept]
+        if len(passes):
+            self.controller.record_passes(passes.robot)
+            kept = ~passes.impossible
+            self.last_pass_px[passes.robot[kept]] = passes.d_px[kept]
         return SessionStep(command, passes)

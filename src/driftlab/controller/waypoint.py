@@ -49,6 +49,12 @@ robot aimed east (``a = (1, 0)``) with ``μ_c = (0, −5)`` is commanded along
 own drift, which the correction of −5 px only partly cancelled.  The raw error equals
 ``e_residual + μ_c(applied)`` of docs/decisions.md, decision 5, to first order, and is what the learner
 gets with ``feed="raw"`` (default); ``feed="residual"`` is the naive ablation.
+
+**Two implementations.**  The NumPy phases below are the definition; unless
+``DRIFTLAB_KERNEL=numpy`` (:mod:`driftlab.kernel`) :meth:`Controller.update` runs the same in
+:mod:`driftlab.controller.waypoint_kernel`, two loops over the robots split around the learner's
+update, on the controller's state packed in three arrays (the public attributes are views).
+Lengths are ``sqrt(x² + y²)`` (:func:`driftlab.geometry.length`), which both compute alike.
 """
 
 from __future__ import annotations
@@ -61,13 +67,24 @@ import numpy as np
 from driftlab.arena.trajectory import Trajectory
 from driftlab.controller.heading import command_heading_deg_cw, heading_offset_rad
 from driftlab.controller.speed import speed_law
+from driftlab.controller.state import (  # noqa: F401 (re-exported: driftlab.controller.waypoint.PHASES)
+    ALIGNING,
+    CALIBRATING,
+    DRIVING,
+    FLOAT_ROWS,
+    INT_ROWS,
+    KERNEL_PARAMS,
+    PAIR_ROWS,
+    PHASES,
+    SETTLING,
+)
 from driftlab.errors import DriftlabError
-from driftlab.geometry import from_path_frame, norm, to_path_frame, unit
+from driftlab.geometry import direction, from_path_frame, length, to_path_frame
+from driftlab.kernel import fused
+from driftlab.learners.bank import LearnerBank
 from driftlab.sphero import SPEED_MAX
 from driftlab.validate import check_choice, check_int, check_number
 
-ALIGNING, CALIBRATING, SETTLING, DRIVING = 0, 1, 2, 3
-PHASES = ("aligning", "calibrating", "settling", "driving")
 FEEDS = ("raw", "residual")
 FRAMES = ("path", "arena")
 
@@ -137,6 +154,18 @@ class ControllerParams:
         check_choice("correction_frame", self.correction_frame, FRAMES)
 
 
+def _waypoint_kernel():
+    """The fused kernel's module, imported on first use (it imports numba)."""
+    global _KERNEL
+    if _KERNEL is None:
+        import driftlab.controller.waypoint_kernel as waypoint_kernel
+        _KERNEL = waypoint_kernel
+    return _KERNEL
+
+
+_KERNEL = None
+
+
 @dataclass(frozen=True)
 class ControlStep:
     """What :meth:`Controller.update` decided for each of N robots at one frame.
@@ -160,13 +189,27 @@ class ControlStep:
 
 
 class _PerRobot:
-    """The fields of N :class:`ControllerParams` as ``(N,)`` arrays (``feed_raw``: feed is raw)."""
+    """The fields of N :class:`ControllerParams` as ``(N,)`` arrays (``feed_raw``: feed is raw),
+    and :data:`KERNEL_PARAMS` as a ``(16, K)`` float table of the K distinct parameter sets with
+    each robot's column ``code``.  Each distinct parameter object is read once (a grid of 10,000
+    runs has a handful)."""
 
     def __init__(self, params: Sequence[ControllerParams]) -> None:
+        distinct: dict[int, int] = {}
+        code = np.fromiter((distinct.setdefault(id(p), len(distinct)) for p in params), dtype=np.intp,
+                           count=len(params))
+        unique = list({id(p): p for p in params}.values())
         for f in fields(ControllerParams):
             if f.name not in ("feed", "correction_frame"):
-                setattr(self, f.name, np.array([getattr(p, f.name) for p in params]))
-        self.feed_raw = np.array([p.feed == "raw" for p in params])
+                setattr(self, f.name, np.array([getattr(p, f.name) for p in unique])[code])
+        self.feed_raw = np.array([p.feed == "raw" for p in unique])[code]
+        self.cos_straight = np.cos(np.radians(self.straight_tolerance_deg))
+        # The kernel's table: one column per distinct parameter set; ``code`` (N,) is each robot's column.
+        self.code = code
+        first = np.unique(code, return_index=True)[1]  # a robot of each distinct set
+        self.table = np.array([getattr(self, name)[first] for name in KERNEL_PARAMS], dtype=float).reshape(
+            len(KERNEL_PARAMS), len(unique))
+        self.frames = {p.correction_frame for p in unique}
 
 
 class Controller:
@@ -190,11 +233,11 @@ class Controller:
         per_robot = [params] * n if isinstance(params, ControllerParams) else list(params)
         if len(per_robot) != n:
             raise DriftlabError(f"need one ControllerParams or {n} (one per robot), got {len(per_robot)}")
-        if len({p.correction_frame for p in per_robot}) > 1:
+        self._prm = _PerRobot(per_robot)
+        if len(self._prm.frames) > 1:
             raise DriftlabError("every robot of one controller must use the same correction_frame")
         self.params = per_robot
         self.one_at_a_time = bool(one_at_a_time)
-        self._prm = _PerRobot(per_robot)
         self.trajectory = trajectory
         self.learner = learner
         if learner.batch_shape is None:
@@ -203,29 +246,25 @@ class Controller:
             raise DriftlabError(f"the learner holds {learner.batch_shape} streams, not ({n},)")
         self.n = n
         self._targets = np.asarray(trajectory.targets_px, dtype=float)
-        self.phase = np.full(n, ALIGNING)
-        self.target_index = np.zeros(n, dtype=int)
-        self.gamma_rad = np.zeros(n)
-        self.samples = np.zeros(n, dtype=int)
-        self.samples_since_calibration = np.zeros(n, dtype=int)
-        self.passes_since_calibration = np.zeros(n, dtype=int)
-        self.calibrations = np.zeros(n, dtype=int)
-        self._phase_start_s = np.full(n, np.nan)  # NaN: the phase has not begun
-        self._origin = np.zeros((n, 2))
-        self._position = np.full((n, 2), np.nan)
-        self._last_seen_s = np.full(n, -np.inf)
-        self._anchor = np.full((n, 2), np.nan)
-        self._aim = np.tile([1.0, 0.0], (n, 1))
-        self._command = np.tile([1.0, 0.0], (n, 1))
-        self._travelled = np.zeros(n)
-        self._acc_residual = np.zeros((n, 2))
-        self._acc_raw = np.zeros((n, 2))
+        self._ints = np.zeros((len(INT_ROWS), n), dtype=np.int64)
+        self._floats = np.zeros((len(FLOAT_ROWS), n))
+        self._pairs = np.zeros((len(PAIR_ROWS), n, 2))
+        for rows, block in ((INT_ROWS, self._ints), (FLOAT_ROWS, self._floats), (PAIR_ROWS, self._pairs)):
+            for k, name in enumerate(rows):
+                setattr(self, name, block[k])
+        self.phase[:] = ALIGNING
+        self._phase_start_s[:] = np.nan  # NaN: the phase has not begun
+        self._position[:] = np.nan
+        self._last_seen_s[:] = -np.inf
+        self._anchor[:] = np.nan
+        self._aim[:] = [1.0, 0.0]
+        self._command[:] = [1.0, 0.0]
         self._path = per_robot[0].correction_frame == "path"
         # A transform learner (driftlab.learners.heading) turns and scales the command instead of
         # adding to it, and learns from the displacement each error was measured against.
         self._transform = getattr(learner, "correction_kind", "offset") != "offset"
-        self._acc_command_raw = np.zeros((n, 2))
-        self._acc_command_residual = np.zeros((n, 2))
+        self._transform_streams = getattr(learner, "transform_streams", np.ones(n, bool)) if self._transform else None
+        self._all_valid = np.ones(n, bool)
 
     @property
     def positions_px(self) -> np.ndarray:
@@ -245,6 +284,8 @@ class Controller:
         complete the samples and feed the learner, and move on to the next target; then compute
         every robot's command.
         """
+        if fused():
+            return self._update_fused(time_s, positions_px, valid)
         seen, lost = self._observe(time_s, positions_px, valid)
         calibrated = self._calibrate(time_s, seen)
         driving = (self.phase == DRIVING) & seen & ~calibrated
@@ -252,6 +293,37 @@ class Controller:
         sampled, residual, raw = self._sample(driving)
         self._advance_targets(driving)
         heading, speed, correction = self._roll_commands(lost)
+        return ControlStep(heading, speed, sampled, residual, raw, correction, lost)
+
+    def _update_fused(self, time_s: float, positions_px: np.ndarray, valid: np.ndarray | None) -> ControlStep:
+        """:meth:`update` with the fused kernel (:mod:`driftlab.controller.waypoint_kernel`): the
+        phases up to the targets in one loop, the learner fed as in :meth:`_sample`, the
+        commands in a second loop."""
+        waypoint_kernel = _waypoint_kernel()
+        pos = np.ascontiguousarray(positions_px, dtype=float)
+        if pos.shape != (self.n, 2):
+            raise DriftlabError(f"positions_px must have shape ({self.n}, 2), got {pos.shape}")
+        ok = self._all_valid if valid is None else np.ascontiguousarray(valid, dtype=bool)
+        prm = self._prm
+        n_sampled, sampled, residual, raw, errors, command, lost, u_aim = waypoint_kernel.observe_to_targets(
+            float(time_s), pos, ok, prm.table, prm.code, self._targets, self._ints, self._floats, self._pairs,
+            self.one_at_a_time, self._path, self._transform)
+        if n_sampled:
+            # a bank learns without gathering the correction it would return (read just below)
+            learn = self.learner.learn if isinstance(self.learner, LearnerBank) else self.learner.update
+            if self._transform:
+                learn(errors, mask=sampled, command=command)
+            else:
+                learn(errors, mask=sampled)
+        correction = self.learner.correction
+        if self._transform:
+            transformed = self.learner.apply_transform(u_aim)
+            streams = self._transform_streams
+        else:
+            transformed, streams = u_aim, self._all_valid
+        heading, speed = waypoint_kernel.roll_commands(prm.table, prm.code, self._targets, self._ints, self._floats,
+                                                       self._pairs, correction, transformed, streams, lost,
+                                                       self._path, self._transform)
         return ControlStep(heading, speed, sampled, residual, raw, correction, lost)
 
     def record_passes(self, robots: np.ndarray) -> None:
@@ -291,7 +363,7 @@ class Controller:
         self.phase[rolled] = SETTLING
         self._phase_start_s[rolled] = time_s
         settled = (self.phase == SETTLING) & (time_s - self._phase_start_s >= prm.settle_time_s) & seen
-        moved = norm(p - self._origin) >= prm.min_calibration_px
+        moved = length(p - self._origin) >= prm.min_calibration_px
         done = settled & moved
         self.gamma_rad[done] = heading_offset_rad(self._origin[done], p[done])
         self.calibrations += done
@@ -309,14 +381,14 @@ class Controller:
         a sub-step during which the aim turned is skipped."""
         prm, p = self._prm, self._position
         step = p - self._anchor
-        length = norm(step)
-        sub = driving & (length >= prm.substep_px)
-        aim_now = unit(self.targets_px - p)
+        size = length(step)
+        sub = driving & (size >= prm.substep_px)
+        aim_now = direction(self.targets_px - p)
         straight = (self._aim * aim_now).sum(axis=1) >= np.cos(np.radians(prm.straight_tolerance_deg))
         self._anchor[sub & ~straight] = p[sub & ~straight]  # a turn: skip this sub-step
         sub &= straight
         if sub.any():
-            a, c, s, ell = self._aim[sub], self._command[sub], step[sub], length[sub, None]
+            a, c, s, ell = self._aim[sub], self._command[sub], step[sub], size[sub, None]
             if self._path:
                 self._acc_residual[sub] += to_path_frame(ell * a - s, a)
                 self._acc_raw[sub] += to_path_frame(ell * c - s, a)
@@ -326,7 +398,7 @@ class Controller:
             if self._transform:  # what each error was measured against: the command, or the aim
                 self._acc_command_raw[sub] += to_path_frame(ell * c, a) if self._path else ell * c
                 self._acc_command_residual[sub] += to_path_frame(ell * a, a) if self._path else ell * a
-            self._travelled[sub] += length[sub]
+            self._travelled[sub] += size[sub]
             self._anchor[sub] = p[sub]
 
     def _sample(self, driving: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -360,7 +432,7 @@ class Controller:
         """Move the ``driving`` robots within ``r`` of their target on to the next one; with
         ``periodic_calibration``, recalibrate at the trajectory's start."""
         prm = self._prm
-        reached = driving & (norm(self.targets_px - self._position) <= prm.radius_px)
+        reached = driving & (length(self.targets_px - self._position) <= prm.radius_px)
         self.target_index[reached] = (self.target_index[reached] + 1) % len(self._targets)
         again = reached & prm.periodic_calibration & (self.target_index == 0) \
             & (self.passes_since_calibration >= prm.recalibration_samples)
@@ -372,7 +444,7 @@ class Controller:
         prm, p = self._prm, self._position
         correction = self.learner.correction
         to_target = self.targets_px - p
-        aim = unit(to_target)
+        aim = direction(to_target)
         mu = from_path_frame(correction, aim) if self._path else correction
         u = prm.update_distance_px[:, None]
         if self._transform:  # turned and scaled: the same in every frame
@@ -380,15 +452,15 @@ class Controller:
             mu = np.where(streams[:, None], self.learner.apply_transform(u * aim) - u * aim, mu)
         # A correction as long as the aim itself would send the robot 45° or more off its
         # target; learned from glitches (tracking jumps, a lagging link), it is capped there.
-        mu = mu * np.minimum(1.0, u / np.maximum(norm(mu)[:, None], 1e-12))
+        mu = mu * np.minimum(1.0, u / np.maximum(length(mu)[:, None], 1e-12))
         forward = u * aim + mu
         theta = np.arctan2(forward[:, 1], forward[:, 0])
         heading = command_heading_deg_cw(theta, self.gamma_rad)
-        speed = np.minimum(speed_law(norm(to_target), prm.min_speed, prm.max_speed, prm.dis_max_px), prm.max_speed)
+        speed = np.minimum(speed_law(length(to_target), prm.min_speed, prm.max_speed, prm.dis_max_px), prm.max_speed)
         drive_now = self.phase == DRIVING
         # The aim and command in force from now on, for the error of the next sub-step.
         self._aim[drive_now] = aim[drive_now]
-        self._command[drive_now] = unit(forward)[drive_now]
+        self._command[drive_now] = direction(forward)[drive_now]
         heading = np.where(drive_now, heading, 0.0)  # RCS 0 throughout the calibration
         speed = np.where(self.phase == CALIBRATING, prm.calibration_speed, np.where(drive_now, speed, 0.0))
         speed = np.where(lost | ~np.isfinite(p).all(axis=1), 0.0, speed)

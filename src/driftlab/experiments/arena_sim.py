@@ -10,6 +10,11 @@ is a :class:`~driftlab.learners.bank.LearnerBank`, and the pass stream).  Each f
     step = session.step(t, observed, valid)                  # calibration, speed law, learning, passes
     robots.roll(step.command.heading_deg_cw, step.command.speed); robots.step(dt)
 
+then the frame's bookkeeping — the passes found, the calibrations, the heat map, the orbits
+(:func:`_tally`; fused in :mod:`driftlab.experiments.arena_sim_kernel` unless
+``DRIFTLAB_KERNEL=numpy``, :mod:`driftlab.kernel`).  What is kept grows with the passes and
+calibrations, not with the frames.
+
 A run ends when its robot's battery is empty (§6.2: "each run until the battery died"); the
 batch ends when every battery is empty or at ``max_minutes``.
 
@@ -33,6 +38,8 @@ from driftlab.controller import ControllerParams
 from driftlab.controller.waypoint import DRIVING
 from driftlab.errors import DriftlabError
 from driftlab.experiments.run_streams import RunStreams, run_entropy
+from driftlab.geometry import length
+from driftlab.kernel import fused
 from driftlab.learners import make_learner
 from driftlab.learners.bank import LearnerBank
 from driftlab.robot.fleet import DEFAULT_FLEET, Fleet
@@ -77,7 +84,7 @@ class ArenaResult:
         correction_px: ``(N, 2)`` final learned corrections (path frame).
         duration_s: ``(N,)`` how long each run lasted (until its battery died).
         calibrations: per run, the list of ``(time_s, gamma_rad, true_offset_rad)``.
-        heat: ``(N, 30, 40)`` frames observed in each 40 px cell.
+        heat: ``(N, 30, 40)`` int32, frames observed in each 40 px cell (``None`` without ``heat_map``).
         frames: frames simulated.
         orbit_s: ``(N,)`` time spent orbiting a target (:data:`ORBIT_TURN_DEG`), s.
     """
@@ -88,7 +95,7 @@ class ArenaResult:
     correction_px: np.ndarray
     duration_s: np.ndarray
     calibrations: list[list[tuple[float, float, float]]]
-    heat: np.ndarray
+    heat: np.ndarray | None
     frames: int
     trajectory: Trajectory = field(default_factory=default_trajectory)
     orbit_s: np.ndarray | None = None
@@ -101,7 +108,8 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
                    run_seeds: Sequence[int] | None = None, fleet: Fleet | None = None,
                    robot_params: Sequence[RobotParams] | None = None,
                    surfaces: Sequence[Surface] | None = None,
-                   floor_schedule: Sequence[tuple[float, Sequence[str | None]]] | None = None) -> ArenaResult:
+                   floor_schedule: Sequence[tuple[float, Sequence[str | None]]] | None = None,
+                   heat_map: bool = True) -> ArenaResult:
     """Run every configuration of ``runs`` in one vectorised batch (module docstring).
 
     Args:
@@ -131,20 +139,29 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
             on (a run driven from carpet onto PVC and back).  A learner that keeps a model per
             floor (``set_floor``, :class:`~driftlab.learners.memory.FloorMemory`) is told each
             run's floor, at the start and at every change.
+        heat_map: count the frames each run is seen in each cell (:attr:`ArenaResult.heat`,
+            4.8 kB per run); ``False`` leaves it ``None``.
     """
     runs = list(runs)
     n = check_int("number of runs", len(runs), 1)
     trajectory = trajectory or default_trajectory()
     camera = camera or CameraModel(frame_rate_hz=frame_rate_hz)
-    seeds = [check_int("seed", seed, 0)] * n if run_seeds is None else [check_int("seed", s, 0) for s in run_seeds]
+    if run_seeds is None:
+        seeds = [check_int("seed", seed, 0)] * n
+    else:
+        given = np.asarray(list(run_seeds))
+        checked = given.ndim == 1 and given.dtype.kind in "iu" and bool((given >= 0).all())  # all at once
+        seeds = given.tolist() if checked else [check_int("seed", s, 0) for s in run_seeds]
     if len(seeds) != n:
         raise DriftlabError(f"run_seeds has {len(seeds)} seeds for {n} runs; expected one per run")
     streams = RunStreams([run_entropy(s, run.key()) for s, run in zip(seeds, runs)])
     rng_robots = rng_camera = rng_start = streams
 
     fleet = fleet or DEFAULT_FLEET
-    params = [fleet.robot(run.robot) for run in runs] if robot_params is None else list(robot_params)
-    floors = [fleet.floor(run.robot, run.floor) for run in runs] if surfaces is None else list(surfaces)
+    robot_of = {name: fleet.robot(name) for name in {run.robot for run in runs}} if robot_params is None else {}
+    floor_of = {key: fleet.floor(*key) for key in {(run.robot, run.floor) for run in runs}} if surfaces is None else {}
+    params = [robot_of[run.robot] for run in runs] if robot_params is None else list(robot_params)
+    floors = [floor_of[run.robot, run.floor] for run in runs] if surfaces is None else list(surfaces)
     if len(params) != n or len(floors) != n:
         raise DriftlabError(f"robot_params and surfaces need one entry per run ({n}), got {len(params)} and "
                             f"{len(floors)}")
@@ -152,7 +169,8 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
     robots = SpheroModel(params, floors, rng_robots, position_cm=start_cm,
                          heading_rad=rng_start.uniform(-np.pi, np.pi, n))
     names = sorted({run.learner for run in runs})
-    bank = LearnerBank([make_learner(name) for name in names], np.array([names.index(run.learner) for run in runs]))
+    index_of = {name: k for k, name in enumerate(names)}
+    bank = LearnerBank([make_learner(name) for name in names], np.array([index_of[run.learner] for run in runs]))
     changes = sorted((float(minute) * 60.0, list(later)) for minute, later in (floor_schedule or ()))
     if any(len(later) != n for _, later in changes):
         raise DriftlabError(f"every floor_schedule entry needs one floor (or None) per run ({n})")
@@ -163,25 +181,28 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
             if hasattr(learner, "set_floor") and learner.batch_shape is not None:
                 learner.set_floor(np.array([on_floor[i] for i in members], dtype=object))
 
-    session = Session([ControllerParams(update_distance_px=run.u, radius_px=run.r,
-                                        periodic_calibration=run.periodic, feed=run.feed) for run in runs],
-                      trajectory, bank, n)
+    configs: dict[tuple, ControllerParams] = {}  # one validated parameter set per distinct configuration
+    for run in runs:
+        if (run.u, run.r, run.periodic, run.feed) not in configs:
+            configs[(run.u, run.r, run.periodic, run.feed)] = ControllerParams(
+                update_distance_px=run.u, radius_px=run.r, periodic_calibration=run.periodic, feed=run.feed)
+    session = Session([configs[(run.u, run.r, run.periodic, run.feed)] for run in runs], trajectory, bank, n)
     controller = session.controller
 
     rows, cols = int(camera.height_px // HEAT_CELL_PX), int(camera.width_px // HEAT_CELL_PX)
-    heat = np.zeros((n, rows, cols), dtype=np.int64)
-    found: list[list[tuple]] = [[] for _ in range(n)]
-    calibrations: list[list[tuple[float, float, float]]] = [[] for _ in range(n)]
-    calibrated = np.zeros(n, dtype=int)
+    heat = np.zeros((n, rows, cols) if heat_map else (n, 0, 0), dtype=np.int32)
+    found: list[tuple[np.ndarray, ...]] = []  # per frame with passes: (robot, index, direction, d, duration, bad)
+    merged = 0  # the first ``merged`` records of found each hold 1024 frames' passes
+    calibrated_at: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []  # (t, robots, γ, true offset)
+    calibrated = np.zeros(n, dtype=np.int64)
     duration = np.full(n, np.nan)
+    ended = np.zeros(n, dtype=bool)  # runs whose battery died in an earlier frame report nothing more
+    n_alive = n
     samples, correction = np.zeros(n, dtype=controller.samples.dtype), np.zeros((n, 2))  # frozen at each run's end
     dt = camera.frame_interval_s
     frames = int(max_minutes * 60 / dt)
-    index = np.arange(n)
-    orbit_s = np.zeros(n)
-    turned = np.zeros(n)  # how far the direction to the current target turned while near it, rad
-    last_bearing = np.full(n, np.nan)
-    last_target = controller.target_index.copy()
+    orbit = _Orbit(n, controller.target_index)
+    tally = _tally_fused if fused() else _tally
     frame = 0
     tell_floors()
     for frame in range(frames):
@@ -193,50 +214,118 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
             robots.set_surfaces([fleet.floor(run.robot, f) for run, f in zip(runs, on_floor)], moved)
             tell_floors()
         streams.tick()
-        ended = ~np.isnan(duration)  # runs whose battery died in an earlier frame report nothing more
         observed, valid = camera.observe(robots.position_cm, rng_camera)
         step = session.step(t, observed, valid)
         command, done = step.command, step.passes
-        for k in range(len(done)):
-            if not ended[done.robot[k]]:
-                found[done.robot[k]].append((done.index[k], done.direction[k], done.d_px[k],
-                                             done.duration_s[k], done.impossible[k]))
-        new = np.flatnonzero((controller.calibrations > calibrated) & ~ended)
-        for i in new:
-            calibrations[i].append((t, float(controller.gamma_rad[i]), float(robots.rcs_offset_rad[i])))
-        calibrated[new] = controller.calibrations[new]
-        cell = np.floor(np.where(valid[:, None], observed, -1.0) / HEAT_CELL_PX).astype(int)
-        inside = valid & ~ended & (cell[:, 0] >= 0) & (cell[:, 0] < cols) & (cell[:, 1] >= 0) & (cell[:, 1] < rows)
-        np.add.at(heat, (index[inside], cell[inside, 1], cell[inside, 0]), 1)
-        # orbiting: the bearing to the target turning round while the robot is near it
-        to_target = controller.targets_px - controller.positions_px
-        bearing = np.arctan2(to_target[:, 1], to_target[:, 0])
-        near = (np.hypot(to_target[:, 0], to_target[:, 1]) <= ORBIT_NEAR_PX) & (controller.phase == DRIVING)
-        same = near & (controller.target_index == last_target) & np.isfinite(last_bearing)
-        step = (bearing - np.where(same, last_bearing, bearing) + np.pi) % (2 * np.pi) - np.pi
-        turned = np.where(same, turned + np.abs(step), 0.0)
-        orbit_s += np.where((turned > np.radians(ORBIT_TURN_DEG)) & ~ended, dt, 0.0)
-        last_bearing = np.where(near, bearing, np.nan)
-        last_target = controller.target_index.copy()
+        if len(done):
+            record = (done.robot, done.index, done.direction, done.d_px, done.duration_s, done.impossible)
+            found.append(record if n_alive == n else tuple(a[~ended[done.robot]] for a in record))
+            if len(found) - merged >= 1024:  # the latest frames' records in one: memory per pass, not per frame
+                found[merged:] = [tuple(np.concatenate(c) for c in zip(*found[merged:]))]
+                merged += 1
+        new = tally(dt, observed, valid, ended, heat, controller, orbit, calibrated)
+        if len(new):
+            calibrated_at.append((t, new, controller.gamma_rad[new], robots.rcs_offset_rad[new]))
         alive = robots.battery_alive
-        died = ~alive & ~ended
-        duration[died] = t
-        samples[died], correction[died] = controller.samples[died], bank.correction[died]
-        if not alive.any():
-            break
+        if np.count_nonzero(alive) != n_alive:
+            died = ~alive & ~ended
+            duration[died] = t
+            samples[died], correction[died] = controller.samples[died], bank.correction[died]
+            ended |= died
+            n_alive = n - int(ended.sum())
+            if not n_alive:
+                break
         robots.roll(command.heading_deg_cw, command.speed)
         robots.step(dt)
         if on_progress and frame % int(60 / dt) == 0:
             spent = 1.0 - float(robots.battery_fraction[alive].max())
             on_progress(t / 60, int(alive.sum()), min(1.0, max(t / (frames * dt), spent)))
+    if heat_map and orbit.heat_run[1].any():
+        import driftlab.experiments.arena_sim_kernel as arena_sim_kernel
+
+        arena_sim_kernel.flush_heat(heat, orbit.heat_run)
     last = np.isnan(duration)
     duration[last] = (frame + 1) * dt
     samples[last], correction[last] = controller.samples[last], bank.correction[last]
-    passes = []
-    for rows_ in found:
-        index_, direction, d, dur, bad = (list(c) for c in zip(*rows_)) if rows_ else ([], [], [], [], [])
-        passes.append({"index": np.array(index_, dtype=int), "direction": np.array(direction, dtype=str),
-                       "d_px": np.array(d, dtype=float), "duration_s": np.array(dur, dtype=float),
-                       "impossible": np.array(bad, dtype=bool)})
-    return ArenaResult(runs, passes, samples, correction, duration, calibrations,
-                       heat, frame + 1, trajectory, orbit_s)
+    return ArenaResult(runs, _passes_per_run(found, n), samples, correction, duration,
+                       _calibrations_per_run(calibrated_at, n), heat if heat_map else None, frame + 1, trajectory,
+                       orbit.seconds)
+
+
+class _Orbit:
+    """What the orbit tracking keeps per run (:data:`ORBIT_TURN_DEG`): time orbiting, how far the
+    direction to the target turned while near it (rad), its last bearing and target.  The fused
+    bookkeeping also keeps each run's heat-map cell of its latest frames and their count
+    (``heat_run``), added to the map when the run leaves the cell and at the end: the same counts
+    with a write to the (large) map every few cells instead of every frame."""
+
+    def __init__(self, n: int, target_index: np.ndarray) -> None:
+        self.seconds = np.zeros(n)
+        self.turned = np.zeros(n)
+        self.last_bearing = np.full(n, np.nan)
+        self.last_target = target_index.copy()
+        self.heat_run = np.zeros((2, n), dtype=np.int64)  # (flat cell, frames), fused kernel only
+
+
+def _tally(dt: float, observed: np.ndarray, valid: np.ndarray, ended: np.ndarray, heat: np.ndarray,
+           controller, orbit: _Orbit, calibrated: np.ndarray) -> np.ndarray:
+    """One frame's bookkeeping of the runs not ``ended``: the heat map (if ``heat`` has cells),
+    the orbits and the calibrations; returns the runs that completed a calibration now (NumPy
+    reference of :func:`driftlab.experiments.arena_sim_kernel.tally`)."""
+    new = np.flatnonzero((controller.calibrations > calibrated) & ~ended)
+    calibrated[new] = controller.calibrations[new]
+    rows, cols = heat.shape[1:]
+    if rows:
+        cell = np.floor(np.where(valid[:, None], observed, -1.0) / HEAT_CELL_PX).astype(int)
+        inside = valid & ~ended & (cell[:, 0] >= 0) & (cell[:, 0] < cols) & (cell[:, 1] >= 0) & (cell[:, 1] < rows)
+        np.add.at(heat, (np.flatnonzero(inside), cell[inside, 1], cell[inside, 0]), 1)
+    # orbiting: the bearing to the target turning round while the robot is near it
+    to_target = controller.targets_px - controller.positions_px
+    bearing = np.arctan2(to_target[:, 1], to_target[:, 0])
+    near = (length(to_target) <= ORBIT_NEAR_PX) & (controller.phase == DRIVING)
+    same = near & (controller.target_index == orbit.last_target) & np.isfinite(orbit.last_bearing)
+    step = (bearing - np.where(same, orbit.last_bearing, bearing) + np.pi) % (2 * np.pi) - np.pi
+    orbit.turned[:] = np.where(same, orbit.turned + np.abs(step), 0.0)
+    orbit.seconds += np.where((orbit.turned > np.radians(ORBIT_TURN_DEG)) & ~ended, dt, 0.0)
+    orbit.last_bearing[:] = np.where(near, bearing, np.nan)
+    orbit.last_target[:] = controller.target_index
+    return new
+
+
+def _tally_fused(dt: float, observed: np.ndarray, valid: np.ndarray, ended: np.ndarray, heat: np.ndarray,
+                 controller, orbit: _Orbit, calibrated: np.ndarray) -> np.ndarray:
+    """:func:`_tally` with the fused kernel."""
+    import driftlab.experiments.arena_sim_kernel as arena_sim_kernel
+
+    return arena_sim_kernel.tally(dt, np.ascontiguousarray(observed, dtype=float), np.ascontiguousarray(valid, bool),
+                                  ended, heat, HEAT_CELL_PX, controller.trajectory.targets_px, controller.target_index,
+                                  controller.positions_px, controller.phase, controller.calibrations, calibrated,
+                                  orbit.seconds, orbit.turned, orbit.last_bearing, orbit.last_target, ORBIT_NEAR_PX,
+                                  float(np.radians(ORBIT_TURN_DEG)), orbit.heat_run)
+
+
+def _passes_per_run(found: list[tuple[np.ndarray, ...]], n: int) -> list[dict[str, np.ndarray]]:
+    """Each run's passes, in order, from the frames' ``(robot, index, direction, d, duration, bad)``."""
+    names = ("index", "direction", "d_px", "duration_s", "impossible")
+    if not found:
+        robot, columns = np.zeros(0, dtype=int), [np.zeros(0, dtype=int), np.zeros(0, dtype=str),
+                                                  np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)]
+    else:
+        robot, *columns = (np.concatenate(c) for c in zip(*found))
+    order = np.argsort(robot, kind="stable")
+    bounds = np.searchsorted(robot[order], np.arange(n + 1))
+    columns = [c[order] for c in columns]
+    empty = {"index": np.zeros(0, dtype=int), "direction": np.array([], dtype=str), "d_px": np.zeros(0),
+             "duration_s": np.zeros(0), "impossible": np.zeros(0, dtype=bool)}
+    return [{name: c[a:b] for name, c in zip(names, columns)} if b > a else dict(empty)
+            for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _calibrations_per_run(found: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]],
+                          n: int) -> list[list[tuple[float, float, float]]]:
+    """Each run's ``(time_s, gamma_rad, true_offset_rad)`` calibrations, from the frames' records."""
+    out: list[list[tuple[float, float, float]]] = [[] for _ in range(n)]
+    for t, robots, gamma, offset in found:
+        for i, g, o in zip(robots.tolist(), gamma.tolist(), offset.tolist()):
+            out[i].append((t, g, o))
+    return out

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from driftlab.errors import DriftlabError
+from driftlab.kernel import fused
 from driftlab.learners.base import Learner
 
 
@@ -29,6 +30,10 @@ class LearnerBank:
         if self.group.ndim != 1 or (self.group < 0).any() or (self.group >= len(self.learners)).any():
             raise DriftlabError(f"group must be (N,) indices into {len(self.learners)} learners")
         self._members = [np.flatnonzero(self.group == g) for g in range(len(self.learners))]
+        # One learner serving every robot in order: its arrays are the bank's, no gathering.
+        self._whole = len(self.learners) == 1
+        self._fused_kinds = [_FUSED_KINDS.get(type(learner).__name__) if type(learner).__module__ in _FUSED_MODULES
+                             else None for learner in self.learners]
 
     @property
     def members(self) -> list[np.ndarray]:
@@ -51,9 +56,12 @@ class LearnerBank:
 
     @property
     def correction(self) -> np.ndarray:
+        if self._whole:
+            return self.learners[0].correction
         out = np.zeros((len(self.group), 2))
-        for learner, members in zip(self.learners, self._members):
-            out[members] = learner.correction
+        for learner, members, kind in zip(self.learners, self._members, self._fused_kinds):
+            if len(members):  # (the running means' own array: no copy of it first)
+                out[members] = learner._correction if kind is not None and learner.batch_shape else learner.correction
         return out
 
     @property
@@ -83,13 +91,55 @@ class LearnerBank:
     def update(self, errors: np.ndarray, mask: np.ndarray | None = None,
                command: np.ndarray | None = None) -> np.ndarray:
         """Each group's errors to its learner; ``command`` (``(N, 2)``, the displacement each
-        error was measured against) goes to the transform learners (:mod:`driftlab.learners.heading`)."""
-        errors = np.asarray(errors, dtype=float)
-        for learner, members in zip(self.learners, self._members):
-            m = None if mask is None else np.asarray(mask, bool)[members]
-            if m is None or m.any():
-                if command is not None and learner.correction_kind == "transform":
-                    learner.update(errors[members], mask=m, command=np.asarray(command, dtype=float)[members])
-                else:
-                    learner.update(errors[members], mask=m)
+        error was measured against) goes to the transform learners (:mod:`driftlab.learners.heading`).
+        Returns the correction afterwards."""
+        self.learn(errors, mask, command)
         return self.correction
+
+    def learn(self, errors: np.ndarray, mask: np.ndarray | None = None, command: np.ndarray | None = None) -> None:
+        """:meth:`update` without gathering the correction afterwards (the controller reads it
+        once per frame anyway)."""
+        errors = np.asarray(errors, dtype=float)
+        mask = None if mask is None else np.asarray(mask, bool)
+        command = None if command is None else np.asarray(command, dtype=float)
+        fast = mask is not None and errors.shape == (len(self.group), 2) and fused()
+        for learner, members, kind in zip(self.learners, self._members, self._fused_kinds):
+            if fast and kind is not None and learner.batch_shape == (len(members),):
+                _learn_fused(kind, learner, members, errors, mask)
+                continue
+            whole = self._whole
+            m = None if mask is None else (mask if whole else mask[members])
+            if m is None or m.any():
+                e = errors if whole else errors[members]
+                if command is not None and learner.correction_kind == "transform":
+                    learner.update(e, mask=m, command=command if whole else command[members])
+                else:
+                    learner.update(e, mask=m)
+
+
+#: The learners :meth:`LearnerBank.learn` updates with :mod:`driftlab.learners.bank_kernel` when
+#: the kernels are fused: exactly these classes (not subclasses), by module and name.
+_FUSED_MODULES = ("driftlab.learners.default", "driftlab.learners.incremental", "driftlab.learners.atc")
+_FUSED_KINDS = {"Default": "default", "AIA": "incremental", "IAM": "incremental", "IncrementalAverage": "incremental",
+                "ATC": "atc"}
+
+
+_KERNEL = None
+
+
+def _learn_fused(kind: str, learner: Learner, members: np.ndarray, errors: np.ndarray, mask: np.ndarray) -> None:
+    """One group's update with the fused kernel, on the learner's own state (it has state for
+    its members); the same as ``learner.update(errors[members], mask=mask[members])``."""
+    global _KERNEL
+    if _KERNEL is None:
+        import driftlab.learners.bank_kernel as bank_kernel
+        _KERNEL = bank_kernel
+    bank_kernel = _KERNEL
+    errors = np.ascontiguousarray(errors)
+    if kind == "default":
+        bank_kernel.count_only(learner._count, members, mask)
+    elif kind == "incremental":
+        bank_kernel.incremental(learner._correction, learner._count, float(learner.alpha), members, errors, mask)
+    else:
+        bank_kernel.atc(learner._correction, learner._count, learner._memory, bool(learner.periodic), members, errors,
+                        mask)

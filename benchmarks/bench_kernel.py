@@ -1,0 +1,174 @@
+"""Benchmark: the simulated arena's per-frame step with the fused kernels and with the NumPy reference.
+
+Prints, in one run, robot-steps per second of the whole step of
+:func:`~driftlab.experiments.arena_sim.simulate_arena` (robot model, camera, controller,
+learners, pass detection, bookkeeping) at 1,000 and 10,000 robots, with the numba kernels
+(``DRIFTLAB_KERNEL=numba``) and with the NumPy reference (the baseline, same run), and their
+ratio; the setup time of 10,000 robots (after a warm-up call, so numba's compilation is
+excluded; the compilation itself is timed in a fresh process with an empty numba cache); and
+the memory per robot (tracemalloc peak of a whole run / N: the state, the heat map, the
+per-frame temporaries and the passes found).  Targets (issue 9): >= 3 M robot-steps/s at
+10,000 robots and >= 1.6 M at 1,000 on one core; setup < 0.2 s.
+
+    python benchmarks/bench_kernel.py [--robots 1000 10000] [--seconds 60] [--grid] [--breakdown]
+
+``--grid`` runs the ``thesis`` grid's mix of robots, floors and learners (repeated up to N)
+instead of one configuration; ``--breakdown`` also prints where the fused step's time goes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+
+from driftlab.experiments.arena import grid_runs
+from driftlab.experiments.arena_sim import ArenaRun, simulate_arena
+from driftlab.kernel import use_kernel
+
+SCENARIO = ArenaRun("GPR", "carpet", True, 50.0, 50.0, "aia")
+TARGET_10K = 3e6
+TARGET_1K = 1.6e6
+TARGET_SETUP_S = 0.2
+
+
+def scenario(n: int, grid: bool) -> list[ArenaRun]:
+    if not grid:
+        return [SCENARIO] * n
+    runs = grid_runs("thesis")
+    return (runs * (n // len(runs) + 1))[:n]
+
+
+#: The clock of every figure: this process's CPU time (on a shared, loaded machine the wall time
+#: also counts the waits for a core; ``--wall`` uses it instead).
+clock = time.process_time
+
+
+def timed(runs: list[ArenaRun], seconds: float, **kwargs) -> tuple[float, int]:
+    t0 = clock()
+    result = simulate_arena(runs, 0, max_minutes=seconds / 60, run_seeds=range(len(runs)), **kwargs)
+    return clock() - t0, result.frames
+
+
+def setup_s(runs: list[ArenaRun], repeat: int = 3) -> float:
+    """The best of ``repeat`` calls that simulate no frame: everything before the first frame."""
+    return min(timed(runs, 0.0)[0] for _ in range(repeat))
+
+
+def rate(runs: list[ArenaRun], seconds: float) -> float:
+    """Robot-steps per second of the frames alone (the setup subtracted)."""
+    setup = setup_s(runs, 1)
+    wall, frames = timed(runs, seconds)
+    return len(runs) * frames / max(wall - setup, 1e-9)
+
+
+def compile_s() -> float:
+    """The first call of a fresh process with an empty numba cache, less the same call once compiled."""
+    code = ("import time\nfrom driftlab.experiments.arena_sim import ArenaRun, simulate_arena\n"
+            "r = [ArenaRun('GPR', 'carpet', True, 50.0, 50.0, 'aia'),\n"
+            "     ArenaRun('PGW', 'pvc', False, 20.0, 20.0, 'atc')]\n"
+            "t0 = time.process_time(); simulate_arena(r, 0, max_minutes=0.2); t1 = time.process_time()\n"
+            "simulate_arena(r, 0, max_minutes=0.2); t2 = time.process_time()\n"
+            "print((t1 - t0) - (t2 - t1))\n")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, DRIFTLAB_KERNEL="numba")
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.split()[-1])
+
+
+def memory_per_robot(runs: list[ArenaRun], seconds: float, heat_map: bool) -> float:
+    tracemalloc.start()
+    simulate_arena(runs, 0, max_minutes=seconds / 60, run_seeds=range(len(runs)), heat_map=heat_map)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / len(runs)
+
+
+def breakdown(runs: list[ArenaRun], seconds: float) -> None:
+    """Wall time per part of the fused step (wrapping the calls simulate_arena makes)."""
+    from driftlab.camera.model import CameraModel
+    from driftlab.experiments import arena_sim
+    from driftlab.robot.model import SpheroModel
+    from driftlab.session import Session
+
+    spent: dict[str, float] = {}
+
+    def wrap(owner, name: str, label: str):
+        original = getattr(owner, name)
+
+        def timed_call(*args, **kwargs):
+            t0 = clock()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + clock() - t0
+        setattr(owner, name, timed_call)
+        return original
+
+    parts = [(SpheroModel, "step", "robot model step"), (SpheroModel, "roll", "robot model roll"),
+             (CameraModel, "observe", "camera"), (Session, "step", "session (controller, learners, passes)"),
+             (arena_sim, "_tally_fused", "bookkeeping (heat, orbits, calibrations)")]
+    originals = [wrap(owner, name, label) for owner, name, label in parts]
+    try:
+        wall, frames = timed(runs, seconds)
+    finally:
+        for (owner, name, _), original in zip(parts, originals):
+            setattr(owner, name, original)
+    steps = len(runs) * frames
+    print(f"  where the fused step's time goes at {len(runs):,} robots ({frames} frames, {wall:.2f} s in all):")
+    for label, s in spent.items():
+        print(f"    {label:45s} {s / steps * 1e9:7.1f} ns per robot-step")
+    rest = wall - sum(spent.values())
+    print(f"    {'the rest (setup, streams, the frame loop)':45s} {rest / steps * 1e9:7.1f} ns per robot-step")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, nargs="+", default=[1000, 10000], help="batch sizes")
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per measurement")
+    ap.add_argument("--grid", action="store_true", help="the thesis grid's mix instead of one configuration")
+    ap.add_argument("--breakdown", action="store_true", help="print where the fused step's time goes")
+    ap.add_argument("--no-compile", action="store_true", help="skip timing the cold compilation")
+    ap.add_argument("--wall", action="store_true", help="wall-clock time instead of this process's CPU time")
+    args = ap.parse_args()
+    global clock
+    if args.wall:
+        clock = time.perf_counter
+    print(f"simulated arena, {args.seconds:g} s at 15 frames/s per measurement, "
+          f"{'thesis grid mix' if args.grid else SCENARIO}; {'wall' if args.wall else 'CPU'} time")
+    if not args.no_compile:
+        print(f"  numba compilation (fresh process, empty cache): {compile_s():.1f} s")
+    with use_kernel("numba"):
+        timed(scenario(20, True), 5.0)  # warm-up: load the compiled kernels
+    for n in args.robots:
+        runs = scenario(n, args.grid)
+        with use_kernel("numba"):
+            fused = rate(runs, args.seconds)
+        with use_kernel("numpy"):
+            reference = rate(runs, args.seconds)
+        target = TARGET_10K if n >= 10000 else TARGET_1K
+        print(f"  {n:6,d} robots: fused {fused / 1e6:6.2f} M robot-steps/s ({1e9 / fused:6.0f} ns each), "
+              f"NumPy reference {reference / 1e6:6.2f} M ({1e9 / reference:6.0f} ns): {fused / reference:5.1f} x;  "
+              f"target >= {target / 1e6:.1f} M ({'met' if fused >= target else 'not met'})")
+        if args.breakdown:
+            with use_kernel("numba"):
+                breakdown(runs, args.seconds)
+    n_setup = max(args.robots)
+    runs = scenario(n_setup, args.grid)
+    with use_kernel("numba"):
+        setup = setup_s(runs)
+        print(f"  setup of {n_setup:,} robots (no frame simulated): {setup:.3f} s   target < {TARGET_SETUP_S} s "
+              f"({'met' if setup < TARGET_SETUP_S else 'not met'})")
+        seconds = min(args.seconds, 20.0)
+        for heat_map in (True, False):
+            per_robot = memory_per_robot(runs, seconds, heat_map)
+            print(f"  memory per robot (tracemalloc peak / N, {n_setup:,} robots, {seconds:g} s, "
+                  f"heat map {'on' if heat_map else 'off'}): {per_robot / 1024:.1f} kB")
+
+
+if __name__ == "__main__":
+    main()
