@@ -9,9 +9,10 @@ figure is the median over repetitions of the fastest of ``--number`` calls, in t
 (after 120 updates: past the new learners' warm-ups).  Target: every learner within 10x of IAM.
 
 For scale it also prints the time of one element-wise NumPy pass (``np.multiply(a, b, out=c)``)
-over the arrays each learner's step works on — one value per robot and axis, ``(2, N)``; the
-Kalman/Huber drift levels, ``(4, 2, N)``; BOCPD's run lengths, ``(8, 2, N)`` — so that a learner's
-time can be read as a number of such passes (its step is that many ufunc calls, in place).
+over the arrays each learner's step works on — one value per robot and axis, ``(2, N)``;
+BOCPD's run lengths, ``(4, 2, N)`` — so that a learner's time can be read as a number of such
+passes.  The learners with fused kernels (Kalman/Huber, BOCPD, the noise estimate of CUSUM:
+:mod:`driftlab.kernel`) run them unless ``DRIFTLAB_KERNEL=numpy`` (the NumPy references).
 
     python benchmarks/bench_learner_update.py [--robots 10000] [--repeat 7] [--number 20]
 """
@@ -23,8 +24,8 @@ import time
 
 import numpy as np
 
+from driftlab.kernel import kernel_name
 from driftlab.learners import BOCPD, LEARNERS, make_learner
-from driftlab.learners.kalman import DRIFT_RATIOS
 
 TARGET_RATIO = 10.0
 #: Updates before timing: past the new learners' first 100 samples (their noise estimate's memory).
@@ -100,7 +101,8 @@ def main() -> None:
             times["iam"].append(time_update("iam", errors, args.number))
             times[name].append(time_update(name, errors, args.number))
     iam = float(np.median(times["iam"]))
-    print(f"time per update at {args.robots:,} robots (median of {args.repeat} x fastest of {args.number} calls)")
+    print(f"time per update at {args.robots:,} robots (median of {args.repeat} x fastest of {args.number} calls; "
+          f"kernels: {kernel_name()})")
     print(f"{'learner':<10} {'time':>10} {'x IAM':>7}  target <= {TARGET_RATIO:g}x")
     worst = 0.0
     for name in ["iam", *names]:
@@ -110,7 +112,6 @@ def main() -> None:
         flag = "" if ratio <= TARGET_RATIO else "  over target"
         print(f"{name:<10} {t * 1e6:8.0f} µs {ratio:6.1f}x{flag}")
     banks = {"(2, N): a value per robot and axis": (2, args.robots),
-             f"({len(DRIFT_RATIOS)}, 2, N): kalman/huber drift levels": (len(DRIFT_RATIOS), 2, args.robots),
              f"({BOCPD().slots}, 2, N): bocpd run lengths": (BOCPD().slots, 2, args.robots)}
     print("one element-wise pass (np.multiply, out=) over:")
     for label, shape in banks.items():

@@ -22,19 +22,22 @@ BAD_PARAMS: dict[str, list[dict[str, Any]]] = {
     "aia": [{"alpha": 0.0}, {"alpha": -0.1}, {"alpha": 1.5}, {"alpha": float("inf")}],
     "iam": [{"alpha": 0.0}, {"alpha": 2.0}],
     "kalman": [{"noise_sd": 0.0}, {"noise_sd": "x"}, {"drift_sd": -1.0}, {"initial_sd": 1.0},
-               {"switch_probability": 0.9}, {"memory": 1}, {"memory": 2.5}],
+               {"jump_probability": 0.0}, {"jump_probability": 0.9}, {"jump_sd": 0.0},
+               {"jump_persistence": 1.0}, {"jump_persistence": 0.0001}, {"memory": 1}, {"memory": 2.5}],
     "huber": [{"clip": 0.0}, {"noise_sd": -1.0}, {"memory": 1}],
     "cusum": [{"drift": -0.5}, {"threshold": 0.0}, {"min_samples": 0}, {"noise_sd": 0.0}, {"memory": True}],
     "bocpd": [{"hazard": 0.0}, {"hazard": 1.0}, {"slots": 1}, {"prior_sd": 0.0}, {"noise_sd": float("nan")}],
     "heading": [{"forgetting": 0.0}, {"forgetting": 1.5}, {"reference_length": 0.0}, {"prior_samples": -1.0},
                 {"clip": 0.0}],
+    "heading-drift": [{"forgetting": 0.0}, {"rate_prior": -1.0}, {"clip": 0.0}, {"reference_length": -5.0}],
     "memory": [{"base": "nope"}, {"base": "memory"}, {"base": 3}, {"base_params": "x"},
-               {"base_params": {"alpha": 0.5}}],
+               {"base_params": {"alpha": 0.5}}, {"detect": "yes"}, {"base": "heading", "detect": True}],
 }
 #: Unknown parameters: refused by make_learner with a DriftlabError.
 UNKNOWN_PARAMS = {"default": {"alpha": 0.5}, "atc": {"alpha": 0.1}, "aia": {"training_size": 3},
                   "iam": {"training_size": 3}, "kalman": {"alpha": 0.1}, "huber": {"hazard": 0.1},
                   "cusum": {"alpha": 0.1}, "bocpd": {"threshold": 5.0}, "heading": {"alpha": 0.1},
+                  "heading-drift": {"alpha": 0.1},
                   "memory": {"alpha": 0.1}}
 
 
@@ -78,7 +81,7 @@ def test_a_class_is_checked_with_the_parameters_given():
 
 
 def test_unknown_learner_names_the_choices():
-    names = "aia, atc, bocpd, cusum, default, heading, huber, iam, kalman, memory"
+    names = "aia, atc, bocpd, cusum, default, heading, heading-drift, huber, iam, kalman, memory"
     with pytest.raises(DriftlabError, match=f"unknown learner 'xyz'.*{names}"):
         make_learner("xyz")
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from driftlab.errors import DriftlabError
-from driftlab.learners import ATC, BOCPD, IAM, Cusum, Heading, Huber, Kalman, make_learner
+from driftlab.learners import ATC, BOCPD, IAM, Cusum, Heading, HeadingDrift, Huber, Kalman, make_learner
 from driftlab.learners.checks import check_learner
 
 # -- the contract, in the configurations the registry's defaults do not reach ---------------------
@@ -20,8 +20,10 @@ from driftlab.learners.checks import check_learner
 
 @pytest.mark.parametrize("learner", [
     Kalman(noise_sd=1.0), Kalman(noise_sd=1.0, drift_sd=0.3, initial_sd=2.0), Kalman(drift_sd=0.2),
-    Kalman(drift_sd=0.0), Kalman(switch_probability=0.0), Huber(noise_sd=1.0, drift_sd=0.0), Huber(clip=1.0),
-    Cusum(threshold=1.5), Cusum(noise_sd=1.0, threshold=1.0, min_samples=3), BOCPD(slots=2), BOCPD(noise_sd=0.5),
+    Kalman(drift_sd=0.0), Kalman(jump_probability=0.05, jump_persistence=0.9), Kalman(noise_sd=1.0, jump_sd=10.0),
+    Huber(noise_sd=1.0, drift_sd=0.0), Huber(clip=1.0),
+    Cusum(threshold=1.5), Cusum(noise_sd=1.0, threshold=1.0, min_samples=3), BOCPD(slots=2), BOCPD(slots=8),
+    BOCPD(noise_sd=0.5),
     Heading(forgetting=1.0), Heading(reference_length=20.0),
 ], ids=repr)
 def test_new_learner_keeps_the_contract(learner):
@@ -298,3 +300,176 @@ def test_one_wild_sample_moves_the_heading_learner_by_a_bounded_step():
         learner.update(np.array([[50.0, -50.0]]), command=command[0])  # observed (0, 50): sideways
         moves[clip] = np.linalg.norm(learner.gain[0] - before)
     assert moves[0.25] < 0.02 < 0.05 < moves[1e9]
+
+
+# -- the fused kernels against the NumPy references (driftlab.kernel) ------------------------------
+
+
+@pytest.fixture
+def small_batches_fused(monkeypatch):
+    """The kernels run from the first stream on (by default only from FUSED_MIN_STREAMS)."""
+    from driftlab.learners import noise_scale
+
+    monkeypatch.setattr(noise_scale, "FUSED_MIN_STREAMS", 1)
+
+
+def _kernel_runs(make, errors, masks):
+    """The corrections after each step with each kernel: ``{kernel: (T,) + batch + (2,)}``."""
+    from driftlab.kernel import use_kernel
+
+    out = {}
+    for kernel in ("numpy", "numba"):
+        with use_kernel(kernel):
+            learner = make().reset(errors.shape[1:-1])
+            out[kernel] = np.array([learner.update(e, mask=m) for e, m in zip(errors, masks)])
+    return out
+
+
+@pytest.mark.parametrize("make", [Kalman, Huber, lambda: Kalman(noise_sd=1.5), BOCPD, lambda: BOCPD(slots=6),
+                                  Cusum, lambda: Cusum(noise_sd=1.5, threshold=3.0), lambda: Cusum(min_samples=4)],
+                         ids=["kalman", "huber", "kalman-known-noise", "bocpd", "bocpd-6", "cusum", "cusum-known-noise",
+                              "cusum-min-samples"])
+def test_the_fused_kernels_give_the_numpy_references_results(make, small_batches_fused):
+    """Past the warm-ups (where the kernels run), through steps, a wild sample, a sample 10⁶ off
+    (BOCPD's log space) and streams out of step after masked updates: the same corrections."""
+    rng = np.random.default_rng(12)
+    errors = rng.normal([2.0, -1.0], 1.5, (260, 40, 2))
+    errors[150:, :20] += [6.0, -4.0]
+    errors[200, 3] += 40.0
+    errors[230, 5] = 1e6
+    masks = [None] * 260
+    for t in range(120, 180, 3):
+        masks[t] = rng.random(40) < 0.7
+    out = _kernel_runs(make, errors, masks)
+    np.testing.assert_allclose(out["numba"], out["numpy"], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("make", [lambda: Heading(prior_samples=0.0), HeadingDrift,
+                                  lambda: HeadingDrift(prior_samples=0.0, rate_prior=0.0)],
+                         ids=["heading", "heading-drift", "heading-drift-no-priors"])
+@pytest.mark.parametrize("with_command", [False, True])
+def test_the_fused_heading_step_gives_the_references_results(small_batches_fused, with_command, make):
+    """Commands in every direction (the arctangent in all four quadrants), a first sample with no
+    prior, a wild sample, and masked steps: the same turn and gain as the NumPy reference."""
+    from driftlab.kernel import use_kernel
+
+    rng = np.random.default_rng(15)
+    command = rng.normal(0.0, 50.0, (80, 30, 2))
+    errors = command - _turned(command, 1.05, 170.0) + rng.normal(0.0, 2.0, (80, 30, 2))
+    errors[40, 2] += 300.0
+    masks = [None if t % 7 else rng.random(30) < 0.5 for t in range(80)]
+    out = {}
+    for kernel in ("numpy", "numba"):
+        with use_kernel(kernel):
+            learner = make().reset(30)
+            out[kernel] = np.array([learner.update(e, mask=m, command=c if with_command else None)
+                                    for e, c, m in zip(errors, command, masks)])
+    np.testing.assert_allclose(out["numba"], out["numpy"], rtol=1e-13, atol=1e-13)
+
+
+def test_the_fused_arctangent_is_numpys():
+    from driftlab.learners.heading_kernel import atan2
+
+    rng = np.random.default_rng(16)
+    points = np.concatenate([rng.normal(0.0, 1.0, (2000, 2)), rng.normal(0.0, 1.0, (200, 2)) * 1e-8,
+                             [[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 0.0], [-0.0, -1.0],
+                              [1.0, 1.0], [-1.0, -1.0], [1.0, 0.66], [0.66, 1.0]]])
+    ours = np.array([atan2.py_func(y, x) for x, y in points])
+    np.testing.assert_allclose(ours, np.arctan2(points[:, 1], points[:, 0]), rtol=4e-16, atol=1e-300)
+    from driftlab.learners.heading_kernel import _cos_sin
+
+    turns = np.concatenate([np.linspace(-2 * np.pi, 2 * np.pi, 401), rng.normal(0.0, 1e-3, 200)])
+    cos_sin = np.array([_cos_sin.py_func(x) for x in turns])
+    np.testing.assert_allclose(cos_sin, np.stack([np.cos(turns), np.sin(turns)], axis=-1), rtol=0, atol=1e-14)
+
+
+def test_the_fused_noise_estimate_is_the_reference_bit_for_bit(small_batches_fused):
+    from driftlab.kernel import use_kernel
+    from driftlab.learners.noise_scale import update_noise_scale
+
+    errors = np.random.default_rng(13).standard_t(3, size=(300, 2, 7)) * 2.0
+    got = {}
+    for kernel in ("numpy", "numba"):
+        with use_kernel(kernel):
+            last, dvar, seen = np.zeros((2, 7)), np.zeros((2, 7)), []
+            for t, e in enumerate(errors):
+                count = np.full(7, t) if t < 150 else np.arange(7) * 30 + t  # in step, then out of step
+                seen.append(update_noise_scale(e, count, last, dvar, 100).copy())
+            got[kernel] = np.array(seen)
+    np.testing.assert_array_equal(got["numba"], got["numpy"])
+
+
+# -- the adaptive Kalman filter's jumps (GPB1) -------------------------------------------------------
+
+
+def test_the_kalman_filter_knows_when_the_error_jumped():
+    """In the steady state the probability of a jump stays near its prior; a jump of 8 σ on both
+    axes is recognised at the sample it happens, and the filter follows it within that sample."""
+    rng = np.random.default_rng(14)
+    learner = Kalman().reset(REPS)
+    for e in rng.normal(0.0, 1.0, (150, REPS, 2)):
+        learner.update(e)
+    assert np.median(learner.jump_posterior) < 0.01
+    after = learner.update(rng.normal(8.0, 1.0, (REPS, 2)))
+    assert np.median(learner.jump_posterior) > 0.99
+    assert np.median(np.abs(after - 8.0)) < 1.5  # the sample taken nearly whole: within a sample's noise
+
+
+# -- the heading learner for a drifting reference ----------------------------------------------------
+
+
+def test_heading_drift_follows_a_drifting_heading_where_the_heading_learner_lags():
+    """The heading drifts by 0.05° a sample from 3° (a reference drifting ~1°/min), noise of 2 cm on
+    50 cm commands: after 200 samples the drift learner's rate is within 20 % of the drift and its
+    prediction of the next heading within 0.3°; the heading learner (forgetting 0.98) lags by
+    about the drift times its memory, ~2.5°."""
+    rng = np.random.default_rng(17)
+    steps = 200
+    angle = 3.0 + 0.05 * np.arange(steps + 1)
+    command = np.broadcast_to([50.0, 0.0], (steps, REPS, 2))
+    observed = np.stack([_turned(command[t], 1.02, angle[t]) for t in range(steps)])
+    errors = command - observed + rng.normal(0.0, 2.0, (steps, REPS, 2))
+    drift, plain = HeadingDrift().reset(REPS), Heading().reset(REPS)
+    drift.update_sequence(errors, command=command)
+    plain.update_sequence(errors, command=command)
+    rate = np.degrees(np.median(drift.drift_rate_rad))
+    assert abs(rate - 0.05) < 0.2 * 0.05
+    assert abs(np.median(np.degrees(drift.heading_offset_rad)) - angle[steps]) < 0.3
+    assert np.median(np.degrees(plain.heading_offset_rad)) < angle[steps] - 1.5
+    assert abs(np.median(drift.speed_gain) - 1.02) < 0.005
+    # applied: the predicted gain turns and scales the command, as the heading learner's
+    wanted = np.tile([30.0, 40.0], (REPS, 1))
+    np.testing.assert_allclose(drift.offset_for(wanted), wanted - _turned_by(drift.gain, wanted), rtol=1e-12)
+
+
+def _turned_by(gain: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.stack([gain[..., 0] * v[..., 0] - gain[..., 1] * v[..., 1],
+                     gain[..., 0] * v[..., 1] + gain[..., 1] * v[..., 0]], axis=-1)
+
+
+def test_heading_drift_is_the_heading_learner_where_nothing_drifts():
+    """A fixed turn and gain, noise-free, no priors: the first sample gives them exactly, and the
+    rate stays 0."""
+    command = np.random.default_rng(18).normal(0.0, 50.0, (30, 3, 2))
+    learner = HeadingDrift(prior_samples=0.0, rate_prior=0.0)
+    learner.update_sequence(command - _turned(command, 0.95, 7.0), command=command)
+    np.testing.assert_allclose(np.degrees(learner.heading_offset_rad), 7.0, rtol=1e-9)
+    np.testing.assert_allclose(learner.speed_gain, 0.95, rtol=1e-9)
+    np.testing.assert_allclose(learner.drift_rate_rad, 0.0, atol=1e-12)
+
+
+def test_a_cusum_alarm_on_a_masked_step_starts_a_new_segment():
+    """A masked update hands the step copies of the selected streams (not contiguous in general):
+    the alarm must still restart the segment — the NumPy reference once lost it there."""
+    from driftlab.kernel import use_kernel
+
+    stream = np.concatenate([np.zeros(30), np.full(10, 8.0)])
+    mask = np.array([True, True, False, True, False, True])
+    with use_kernel("numpy"):
+        alone, masked = Cusum(noise_sd=1.0).reset(1), Cusum(noise_sd=1.0).reset(6)
+        for e in stream:
+            alone.update([[e, -e]])
+            masked.update(np.tile([e, -e], (6, 1)), mask=mask)
+    assert alone.changes.tolist() == [[1, 1]] and masked.changes[mask].tolist() == [[1, 1]] * 4
+    np.testing.assert_allclose(masked.correction[mask], np.broadcast_to(alone.correction, (4, 2)))
+    np.testing.assert_allclose(masked.segment_samples[mask], np.broadcast_to(alone.segment_samples, (4, 2)))

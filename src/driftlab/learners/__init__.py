@@ -4,7 +4,7 @@
 >>> learner.alpha
 0.1
 >>> sorted(LEARNERS)
-['aia', 'atc', 'bocpd', 'cusum', 'default', 'heading', 'huber', 'iam', 'kalman', 'memory']
+['aia', 'atc', 'bocpd', 'cusum', 'default', 'heading', 'heading-drift', 'huber', 'iam', 'kalman', 'memory']
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from driftlab.learners.bocpd import BOCPD
 from driftlab.learners.cusum import Cusum
 from driftlab.learners.default import Default
 from driftlab.learners.heading import Heading
+from driftlab.learners.heading_drift import HeadingDrift
 from driftlab.learners.huber import Huber
 from driftlab.learners.incremental import AIA, IAM, IncrementalAverage
 from driftlab.learners.kalman import Kalman
@@ -27,7 +28,7 @@ from driftlab.learners.registry import (
     register_learner,
 )
 
-for _cls in (Default, ATC, AIA, IAM, Kalman, Huber, Cusum, BOCPD, Heading, FloorMemory):
+for _cls in (Default, ATC, AIA, IAM, Kalman, Huber, Cusum, BOCPD, Heading, HeadingDrift, FloorMemory):
     register_learner(_cls)
 
 
@@ -41,6 +42,7 @@ __all__ = [
     "Default",
     "FloorMemory",
     "Heading",
+    "HeadingDrift",
     "Huber",
     "IncrementalAverage",
     "Kalman",

@@ -21,15 +21,21 @@ While nothing changes one long run keeps nearly all the probability and the corr
 mean of its samples (σ/√n); after a change the run that began there takes over within a sample
 or two for a shift of a few σ, and its mean re-learns from the samples since the change.
 
-**Bounded cost.**  The run-length distribution is truncated to ``slots`` run lengths: one slot
-holds the long run, the others the ``slots − 1`` most recent ones, a ring in which each new run
-takes the place of the oldest.  The oldest, when its place is taken, is merged into the long
-run — whichever of the two is more probable keeps its statistics and takes both probabilities
-(the pruning of Adams & MacKay §2.4, which drop the runs of negligible probability, made
-fixed-size so that a step costs ``O(slots)`` per stream and is batched over every stream).  A
-change shows as a recent run taking over within a sample or two; ``slots − 1`` samples later it
-becomes the long run.  The noise ``σ`` is estimated online
+**Bounded cost.**  The run-length distribution is truncated to the ``slots`` most probable run
+lengths (the pruning of Adams & MacKay §2.4, which drop the runs of negligible probability, made
+fixed-size so that a step costs ``O(slots)`` per stream and is batched over every stream): each
+sample a new run begins in the place of the least probable one, whose probability goes to the
+most probable.  While nothing changes the long run keeps its place and the others turn over;
+after a change the run that began there gains probability with every sample and is kept until it
+takes over, however long that takes — so four slots do what a ring of the eight most recent run
+lengths did (``docs/decisions.md``, decisions 24 and 25).  The noise ``σ`` is estimated online
 (:mod:`driftlab.learners.noise_scale`) unless ``noise_sd`` is given.
+
+**Precision and speed.**  The predictive's exponential is taken in single precision (it is a
+weight; 1e-7 relative changes no correction that matters, and it costs a quarter of a double
+one); a stream whose every run's predictive under-flows is weighed in log space.  The step is
+written twice (:mod:`driftlab.kernel`): the NumPy reference below, and fused loops
+(:mod:`driftlab.learners.bocpd_kernel`) for big batches; the two are tested equal.
 
 >>> learner = BOCPD(noise_sd=1.0)
 >>> for e in [0.1, -0.2, 0.1, 0.0, 6.0, 6.2, 5.8]:
@@ -44,9 +50,13 @@ from typing import Any
 
 import numpy as np
 
-from driftlab.learners.noise_scale import update_noise_scale
+from driftlab.learners.noise_scale import update_noise_scale, use_fused
 from driftlab.learners.stateful import ArrayLearner, Layout
 from driftlab.validate import check_int, check_number
+
+#: Below this total probability of the sample (single-precision exponentials under-flow near
+#: 1e-38) a stream's runs are weighed in log space.
+TINY = 1e-30
 
 
 class BOCPD(ArrayLearner):
@@ -55,7 +65,7 @@ class BOCPD(ArrayLearner):
     Args:
         hazard: the probability per sample that a new segment starts (1 / the expected
             segment length).
-        slots: run lengths kept (the truncation that bounds the cost per step).
+        slots: run lengths kept, the most probable ones (the truncation that bounds the cost per step).
         prior_sd: how far from the current estimate a new segment's mean may be, in noise
             standard deviations (the width of the prior of a new segment).
         noise_sd: the noise's standard deviation in the errors' unit; ``None``: estimated online.
@@ -64,7 +74,7 @@ class BOCPD(ArrayLearner):
 
     name = "bocpd"
 
-    def __init__(self, hazard: float = 0.01, slots: int = 8, prior_sd: float = 10.0,
+    def __init__(self, hazard: float = 0.01, slots: int = 4, prior_sd: float = 10.0,
                  noise_sd: float | None = None, memory: int = 100) -> None:
         super().__init__()
         self.hazard = check_number("hazard", hazard, low=0.0, high=1.0, low_open=True, high_open=True)
@@ -93,74 +103,97 @@ class BOCPD(ArrayLearner):
 
     def _step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
               state: dict[str, np.ndarray]) -> None:
-        e = self._work("e", (2,) + count.shape)
+        work = self._work
+        e = work("e", (2,) + count.shape)
         e[...] = np.moveaxis(errors, -1, 0)  # (2,) + batch
         if self.noise_sd is None:
-            r = update_noise_scale(e, count, state["last"], state["dvar"], self.memory, out=self._work("r", e.shape))
+            r = update_noise_scale(e, count, state["last"], state["dvar"], self.memory, out=work("r", e.shape))
             if count.size and count.min() == 0:
                 r = np.where(count == 0, 1.0, r)  # one run only: its weight does not need r
         else:
             r = np.full(e.shape, self.noise_sd**2)
+        if count.size and count.min() > 0 and correction.flags.c_contiguous and use_fused(count.size) \
+                and self._fused_step(e, r, correction, state):
+            return
+        inv_r = np.divide(1.0, r, out=r)
         w, n, m = state["w"], state["n"], state["m"]
         slots = (self.slots,) + count.shape
-        work = self._work
         # 1. the predictive probability of the sample under each run length (both axes):
         #    N(e; m, r f) per axis, f = 1 + 1/n, i.e. ∝ e^{−(z_x + z_y) / (2f)} / f with z = (e − m)² / r.
         inv_f = np.add(n, 1.0, out=work("inv_f", slots))
         np.divide(n, inv_f, out=inv_f)  # 1/f = n / (n + 1)
         d = np.subtract(e, m, out=work("d", m.shape))  # (slots, 2) + batch
-        z = np.square(d, out=work("z", m.shape))
-        z *= np.divide(1.0, r, out=work("inv_r", e.shape))
-        pred = np.add(z[:, 0], z[:, 1], out=work("pred", slots))
-        pred *= inv_f
-        pred *= -0.5
-        np.exp(pred, out=pred)
-        pred *= inv_f
+        z = np.multiply(d, d, out=work("z", m.shape))
+        z *= inv_r
+        quad = np.add(z[:, 0], z[:, 1], out=work("quad", slots))
+        quad *= inv_f
+        # the exponential in single precision (a weight: 1e-7 relative is harmless), a quarter of the cost
+        pred32 = np.multiply(quad, -0.5, out=work("pred32", slots, np.float32), casting="same_kind")
+        np.exp(pred32, out=pred32)
+        pred = np.multiply(pred32, inv_f, out=work("pred", slots))
         total = np.einsum("k...,k...->...", w, pred, out=work("total", count.shape))
-        if total.min(initial=np.inf) > 1e-250:
+        if total.min(initial=np.inf) > TINY:
             w *= pred
-        else:  # a sample far off every run: the log-predictive less its maximum, as Adams & MacKay
-            logpred = np.add(z[:, 0], z[:, 1], out=pred)
-            logpred *= inv_f
-            logpred *= -0.5
-            logpred += np.log(inv_f)
+        else:  # a sample far off every probable run: weighed in log space, as Adams & MacKay
+            lost = ~(total > TINY)
+            logpred = -0.5 * quad[:, lost] + np.log(inv_f[:, lost])
             logpred -= logpred.max(axis=0)
-            w *= np.exp(logpred, out=logpred)
+            fresh = w[:, lost] * np.exp(logpred)
+            hopeless = ~(fresh.sum(axis=0) > 0)  # every probable run predicted it hopelessly: keep them alike
+            if hopeless.any():
+                fresh[:, hopeless] = n[:, lost][:, hopeless] > self._kappa
+            w *= pred
+            w[:, lost] = fresh
             total = w.sum(axis=0)
-        if not (total > 0).all():  # every probable run predicted the sample hopelessly: keep them alike
-            lost = total <= 0
-            w[:, lost] = n[:, lost] > self._kappa
-            total = w.sum(axis=0)
-        w /= total
+        w *= np.divide(1.0, total, out=total)
         # 2. every run grows by the sample
         n += 1.0
         d *= np.divide(1.0, n, out=inv_f)[:, None]
         m += d
         estimate = np.einsum("k...,ka...->a...", w, m, out=work("estimate", e.shape))
         np.moveaxis(correction, -1, 0)[...] = estimate
-        # 3. the oldest recent run makes way for a new one, merged into the long run
+        # 3. a new run begins (probability hazard) in the place of the least probable, whose probability
+        #    goes to the most probable: the K most probable run lengths kept (Adams & MacKay §2.4's pruning)
         w *= 1.0 - self.hazard
         if count.size == 0:
             return
-        ring = self.slots - 1
-        if count.min() == count.max():  # every stream in step: one slot for all
-            j = 1 + int(count.flat[0]) % ring
-            take = w[j] > w[0]
-            if take.any():
-                n[0] = np.where(take, n[j], n[0])
-                m[0] = np.where(take, m[j], m[0])
-            w[0] += w[j]
-            w[j], n[j], m[j] = self.hazard, self._kappa, estimate
-        else:
-            j = 1 + count % ring
-            at = (j, *np.indices(count.shape))
-            take = w[at] > w[0]
-            m_j = np.take_along_axis(m, j[None, None], axis=0)[0]  # (2,) + batch
-            n[0] = np.where(take, n[at], n[0])
-            m[0] = np.where(take, m_j, m[0])
-            w[0] += w[at]
-            w[at], n[at] = self.hazard, self._kappa
-            np.put_along_axis(m, j[None, None], estimate[None], axis=0)
+        self._prune(w, n, m, estimate)
+
+    def _fused_step(self, e: np.ndarray, r: np.ndarray, correction: np.ndarray, state: dict[str, np.ndarray]) -> bool:
+        """The step after the noise estimate by the fused loops (:mod:`driftlab.learners.bocpd_kernel`);
+        ``False``, with the state untouched, when a stream must be weighed in log space."""
+        import driftlab.learners.bocpd_kernel as bocpd_kernel
+
+        streams = e[0].size
+        flat, per_run = (2, streams), (self.slots, streams)
+        work = self._work
+        w, n = state["w"].reshape(per_run), state["n"].reshape(per_run)
+        m = state["m"].reshape((self.slots, 2, streams))
+        e, r = e.reshape(flat), r.reshape(flat)
+        inv_f, quad, pred = work("inv_f", per_run), work("quad", per_run), work("pred", per_run)
+        exponent = work("pred32", per_run, np.float32)
+        bocpd_kernel.exponents(e, r, n, m, inv_f, quad, exponent, work("inv_r", flat))
+        np.exp(exponent, out=exponent)
+        total = work("total", (streams,))
+        bocpd_kernel.weigh(exponent, inv_f, w, pred, total)
+        if not total.min(initial=np.inf) > TINY:
+            return False
+        scratch = self._work("prune_index", flat, np.int64), self._work("prune_value", flat)
+        bocpd_kernel.grow(e, pred, total, w, n, m, self.hazard, self._kappa, work("estimate", flat),
+                          correction.reshape(streams, 2), *scratch)
+        return True
+
+    def _prune(self, w: np.ndarray, n: np.ndarray, m: np.ndarray, estimate: np.ndarray) -> None:
+        """The least probable run of each stream makes way for a new one, its probability added to
+        the most probable's (the reference of :func:`driftlab.learners.bocpd_kernel.prune`)."""
+        low = np.argmin(w, axis=0)[None]
+        high = np.argmax(w, axis=0)[None]
+        merged = np.take_along_axis(w, high, axis=0)
+        merged += np.take_along_axis(w, low, axis=0)
+        np.put_along_axis(w, high, merged, axis=0)
+        np.put_along_axis(w, low, self.hazard, axis=0)
+        np.put_along_axis(n, low, self._kappa, axis=0)
+        np.put_along_axis(m, low[:, None], estimate[None], axis=0)
 
     @property
     def run_length(self) -> np.ndarray:

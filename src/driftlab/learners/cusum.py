@@ -23,6 +23,9 @@ given; with ``noise_sd = 1``, ``drift = δ`` and ``threshold = λ`` the detector
 Page–Hinkley test of river's ``drift.PageHinkley(delta=δ, threshold=λ, alpha=1)``, sample for
 sample up to its first detection (``tests/test_learners_new.py``).
 
+The step is written twice (:mod:`driftlab.kernel`): the NumPy reference, and a fused loop
+(:mod:`driftlab.learners.cusum_kernel`) for big batches; the two are tested equal.
+
 >>> learner = Cusum(noise_sd=1.0)
 >>> for e in [0.0, 0.2, -0.1, 5.0, 5.1, 4.9]:
 ...     c = learner.update([[e, 0.0]])
@@ -36,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from driftlab.learners.noise_scale import MIN_VARIANCE, WARMUP, update_noise_scale
+from driftlab.learners.noise_scale import MIN_VARIANCE, WARMUP, update_noise_scale, use_fused
 from driftlab.learners.stateful import ArrayLearner, Layout
 from driftlab.validate import check_int, check_number
 
@@ -88,8 +91,22 @@ class Cusum(ArrayLearner):
         mean = np.moveaxis(correction, -1, 0)  # a view: the correction is updated through it
         z = self._work("z", shape)
         if self.noise_sd is None:
-            # 1/σ̂ = 1/√max(dvar/2, MIN_VARIANCE) = √2 / √max(dvar, 2 MIN_VARIANCE)
             update_noise_scale(e, count, state["last"], state["dvar"], self.memory, out=z)
+        start = 1 if self.noise_sd is not None else WARMUP + 1
+        if count.size and correction.flags.c_contiguous and use_fused(count.size):
+            import driftlab.learners.cusum_kernel as cusum_kernel
+
+            streams = count.size
+            known = self.noise_sd is not None
+            cusum_kernel.step(e.reshape(2, streams), count.reshape(-1), start,
+                              1.0 / self.noise_sd if known else np.nan,
+                              (e if known else state["dvar"]).reshape(2, streams),  # dvar unused when σ is given
+                              self.drift, self.threshold, float(self.min_samples), state["n"].reshape(2, streams),
+                              *(state[name].reshape(2, 2, streams) for name in ("g", "s", "k")),
+                              state["changes"].reshape(2, streams), correction.reshape(streams, 2))
+            return
+        if self.noise_sd is None:
+            # 1/σ̂ = 1/√max(dvar/2, MIN_VARIANCE) = √2 / √max(dvar, 2 MIN_VARIANCE)
             inv_sd = np.maximum(state["dvar"], 2 * MIN_VARIANCE, out=self._work("sd", shape))
             np.sqrt(inv_sd, out=inv_sd)
             np.divide(np.sqrt(2.0), inv_sd, out=inv_sd)
@@ -104,8 +121,8 @@ class Cusum(ArrayLearner):
         z *= inv_sd
         # The first sample is its segment's mean; with σ estimated, the sums wait until σ̂ rests on
         # WARMUP differences (one from a handful would raise false alarms).
-        if count.size and count.min() < (1 if self.noise_sd is not None else WARMUP + 1):
-            z *= count >= (1 if self.noise_sd is not None else WARMUP + 1)
+        if count.size and count.min() < start:
+            z *= count >= start
         g, sums, since = state["g"], state["s"], state["k"]
         g[0] += z
         g[1] -= z
@@ -117,22 +134,38 @@ class Cusum(ArrayLearner):
         sums *= running
         since += 1.0
         since *= running
-        if g.max(initial=0.0) <= self.threshold:
-            return  # no alarm (the usual step)
+        if g.max(initial=0.0) > self.threshold:  # an alarm (rare)
+            self._alarms(count, mean, state)
+
+    def _alarms(self, count: np.ndarray, mean: np.ndarray, state: dict[str, np.ndarray]) -> None:
+        """The streams whose sum passed the threshold start a new segment (the mean of the errors
+        since that sum was last 0)."""
+        shape = (2,) + count.shape
+        g, sums, since, n = state["g"], state["s"], state["k"], state["n"]
         up, down = g[0] > self.threshold, g[1] > self.threshold
         if self.min_samples > 1:
             up &= n >= self.min_samples
             down &= n >= self.min_samples
-        alarm = np.flatnonzero(up | down)  # few: handled on their flat indices
-        if alarm.size:
-            side = np.where(up.reshape(-1)[alarm], 0, 1)  # the upper sum first when both alarm
-            at = (side, alarm)
-            s_new, n_new = sums.reshape(2, -1)[at], since.reshape(2, -1)[at]
-            mean[np.unravel_index(alarm, shape)] = s_new / np.maximum(n_new, 1.0)
-            n.reshape(-1)[alarm] = n_new
-            state["changes"].reshape(-1)[alarm] += 1.0
+        # few: handled on their indices (index tuples, not flat views: after a mask the state
+        # arrays are copies that need not be contiguous)
+        alarm = np.unravel_index(np.flatnonzero(up | down), shape)
+        if alarm[0].size:
+            side = np.where(up[alarm], 0, 1)  # the upper sum first when both alarm
+            at = (side, *alarm)
+            s_new, n_new = sums[at], since[at]
+            mean[alarm] = s_new / np.maximum(n_new, 1.0)
+            n[alarm] = n_new
+            state["changes"][alarm] += 1.0
             for name in ("g", "s", "k"):
-                state[name].reshape(2, -1)[:, alarm] = 0.0
+                state[name][(slice(None), *alarm)] = 0.0
+
+    def restart(self, mask: np.ndarray) -> None:
+        """Clear the cumulative sums of the streams of ``mask`` (both axes), as after an alarm —
+        for a caller that acted on a change of one axis and would not hear of it again on the other."""
+        _ = self.correction
+        chosen = np.asarray(mask, bool)
+        for name in ("g", "s", "k"):
+            self._state[name][:, :, chosen] = 0.0
 
     @property
     def changes(self) -> np.ndarray:

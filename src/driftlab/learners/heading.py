@@ -37,6 +37,9 @@ correction reported is ``(δθ, k − 1)`` (radians counter-clockwise, and the g
 ``0`` before any sample; :meth:`Heading.offset_for` gives the additive correction it amounts
 to for a given command, ``(1 − ĝ) c``.
 
+The step is written twice (:mod:`driftlab.kernel`): the NumPy reference, and a fused loop
+(:mod:`driftlab.learners.heading_kernel`) for big batches; the two are tested equal.
+
 >>> learner = Heading(prior_samples=0)                          # no prior: the first sample taken whole
 >>> c = learner.update([[0.0, -5.0]], command=[[50.0, 0.0]])   # sent 50 ahead, went 5 off to the side
 >>> round(float(np.degrees(c[0, 0])), 2), round(float(c[0, 1]), 4)
@@ -52,6 +55,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from driftlab.errors import DriftlabError
+from driftlab.learners.noise_scale import use_fused
 from driftlab.learners.stateful import ArrayLearner, Layout
 from driftlab.validate import check_number
 
@@ -132,11 +136,13 @@ class Heading(ArrayLearner):
     def _update(self, errors: np.ndarray, mask: np.ndarray | None) -> None:
         command = self._command
         if mask is not None:
-            state = {"num": self._state["num"][mask], "den": self._state["den"][mask]}
+            index = {name: (slice(None),) * len(prefix) + (mask,) for name, (prefix, _) in self._layout().items()}
+            state = {name: values[index[name]] for name, values in self._state.items()}  # copies
             correction = self._correction[mask]
             self._learn(errors[mask], None if command is None else command[mask], correction, state)
             self._correction[mask] = correction
-            self._state["num"][mask], self._state["den"][mask] = state["num"], state["den"]
+            for name, values in state.items():
+                self._state[name][index[name]] = values
         else:
             self._learn(errors, command, self._correction, self._state)
 
@@ -149,8 +155,19 @@ class Heading(ArrayLearner):
 
     def _learn(self, errors: np.ndarray, command: np.ndarray | None, correction: np.ndarray,
                state: dict[str, np.ndarray]) -> None:
-        # The plane as complex numbers, one per stream: views of the (x, y) pairs, no copies.
         shape = errors.shape[:-1]
+        streams = int(np.prod(shape))
+        if use_fused(streams) and correction.flags.c_contiguous and state["num"].flags.c_contiguous:
+            import driftlab.learners.heading_kernel as heading_kernel
+
+            flat = (streams, 2)
+            heading_kernel.learn(np.ascontiguousarray(errors, dtype=float).reshape(flat),
+                                 np.zeros((0, 2)) if command is None
+                                 else np.ascontiguousarray(command, dtype=float).reshape(flat),
+                                 self.reference_length, self.forgetting, self.clip, state["num"].reshape(flat),
+                                 state["den"].reshape(streams), correction.reshape(flat))
+            return
+        # The plane as complex numbers, one per stream: views of the (x, y) pairs, no copies.
         o = self._complex_work("o", shape)  # the observed displacement o = c − e
         if command is None:  # (reference_length, 0)
             np.subtract(self.reference_length, _as_complex(errors), out=o)

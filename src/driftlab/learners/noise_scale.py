@@ -21,19 +21,22 @@ von Neumann successive-difference estimator of a variance.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-#: Differences are clipped at this many standard deviations.
-CLIP = 2.5
-#: E[min(z², c²)] for z ~ N(0, 1) at c = CLIP: the clipped mean's bias factor under Gaussian noise.
-KAPPA = (math.erf(CLIP / math.sqrt(2)) - 2 * CLIP * math.exp(-CLIP**2 / 2) / math.sqrt(2 * math.pi)
-         + CLIP**2 * math.erfc(CLIP / math.sqrt(2)))
+from driftlab.kernel import fused
+from driftlab.learners.noise_limits import CLIP, KAPPA, MIN_VARIANCE  # noqa: F401 (re-exported)
+
 #: Differences an estimate must rest on before a detector trusts it (CUSUM's warm-up).
 WARMUP = 10
-#: The smallest variance reported (errors that never vary would otherwise give 0).
-MIN_VARIANCE = 1e-12
+#: The learners' fused kernels (:mod:`driftlab.kernel`) run from this many streams on: below it
+#: the NumPy references are as fast, and a process that never updates a big batch does not pay
+#: numba's import and the loading of the compiled kernels (about 2 s).  Both give the same numbers.
+FUSED_MIN_STREAMS = 2000
+
+
+def use_fused(streams: int) -> bool:
+    """Whether a learner step over ``streams`` streams runs its fused kernel."""
+    return streams >= FUSED_MIN_STREAMS and fused()
 
 
 def update_noise_scale(errors: np.ndarray, count: np.ndarray, last: np.ndarray, dvar: np.ndarray,
@@ -56,6 +59,9 @@ def update_noise_scale(errors: np.ndarray, count: np.ndarray, last: np.ndarray, 
         ``σ̂²``, ``(2,) + batch`` (at least :data:`MIN_VARIANCE`; meaningless before the second
         error of a stream, where ``count == 0``).
     """
+    if errors.ndim > 1 and use_fused(count.size) and last.flags.c_contiguous and dvar.flags.c_contiguous \
+            and (out is None or out.flags.c_contiguous):
+        return _update_fused(errors, count, last, dvar, memory, out)
     target = np.subtract(errors, last, out=out)
     np.square(target, out=target)  # d²
     low = int(count.min()) if count.size else memory
@@ -81,6 +87,19 @@ def update_noise_scale(errors: np.ndarray, count: np.ndarray, last: np.ndarray, 
     last[...] = errors
     np.multiply(dvar, 0.5, out=target)
     return np.maximum(target, MIN_VARIANCE, out=target)
+
+
+def _update_fused(errors: np.ndarray, count: np.ndarray, last: np.ndarray, dvar: np.ndarray, memory: int,
+                  out: np.ndarray | None) -> np.ndarray:
+    """:func:`update_noise_scale` by the fused loop (:mod:`driftlab.learners.noise_scale_kernel`)."""
+    import driftlab.learners.noise_scale_kernel as noise_scale_kernel
+
+    if out is None:
+        out = np.empty_like(errors)
+    flat = (2, count.size)
+    noise_scale_kernel.update(np.ascontiguousarray(errors).reshape(flat), count.reshape(-1), last.reshape(flat),
+                              dvar.reshape(flat), memory, out.reshape(flat))
+    return out
 
 
 def noise_variance(dvar: np.ndarray) -> np.ndarray:

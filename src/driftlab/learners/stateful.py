@@ -49,7 +49,7 @@ class ArrayLearner(Learner):
             state: the state arrays of those streams, to be updated in place.
         """
 
-    def _work(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    def _work(self, name: str, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
         """A scratch array ``name`` of ``shape`` (uninitialised), kept between steps so that a step in
         the steady state allocates nothing; a masked step (another shape) gets its own."""
         key = (name, shape)
@@ -57,7 +57,7 @@ class ArrayLearner(Learner):
         if buffer is None:
             if len(self._buffers) > 64:  # masks of many sizes: do not hoard
                 self._buffers.clear()
-            buffer = self._buffers[key] = np.empty(shape)
+            buffer = self._buffers[key] = np.empty(shape, dtype=dtype)
         return buffer
 
     def _allocate(self, batch_shape: tuple[int, ...]) -> None:

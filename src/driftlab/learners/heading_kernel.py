@@ -1,0 +1,160 @@
+"""The fused form of :class:`~driftlab.learners.heading.Heading`'s step (numba).
+
+The NumPy reference (:meth:`Heading._learn <driftlab.learners.heading.Heading._learn>`) is the
+definition.  At 10,000 streams its cost is mostly ``np.arctan2`` (a scalar libm call per
+stream) and the complex arithmetic's passes; this loop does the whole step per stream, with the
+angle from :func:`atan2` — Cephes' double-precision arctangent (S. L. Moshier, *Cephes Math
+Library*, ``atan.c``: a rational approximation after reducing the argument to
+``|x| ≤ tan(π/8)``), written with selects so that the loop vectorises — and the gain's modulus as
+``√(re² + im²)``.  Both agree with NumPy's ``arctan2`` and ``abs`` to a couple of units in the
+last place, so the two forms agree to rounding (1e-13).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+from driftlab.kernel import JIT_OPTIONS
+
+_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+      -1.228866684490136173410e2, -6.485021904942025371773e1)
+_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+      4.853903996359136964868e2, 1.945506571482613964425e2)
+_T3P8 = 2.41421356237309504880  # tan(3π/8)
+_MOREBITS = 6.123233995736765886130e-17  # π/2 − float(π/2)
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def atan2(y, x):  # pragma: no cover - compiled
+    """``atan2(y, x)`` in (−π, π] (Cephes ``atan`` on ``|y/x|``, then the quadrant); finite ``x``, ``y``."""
+    ax, ay = abs(x), abs(y)
+    num = min(ax, ay)
+    den = max(ax, ay)
+    t = num / den if den > 0.0 else 0.0  # in [0, 1]
+    big = t > 0.66
+    u = (t - 1.0) / (t + 1.0) if big else t
+    z = u * u
+    p = (((_P[0] * z + _P[1]) * z + _P[2]) * z + _P[3]) * z + _P[4]
+    q = ((((z + _Q[0]) * z + _Q[1]) * z + _Q[2]) * z + _Q[3]) * z + _Q[4]
+    r = u * (z * p / q) + u
+    a = (math.pi / 4 + (r + 0.5 * _MOREBITS)) if big else r  # atan(t), t ≤ 1
+    a = (math.pi / 2 + _MOREBITS - a) if ay > ax else a  # atan(ay/ax) for ay > ax: π/2 − atan(ax/ay)
+    a = (math.pi - a) if x < 0.0 else a
+    return -a if y < 0.0 or (y == 0.0 and math.copysign(1.0, y) < 0.0) else a
+
+
+@numba.njit(**JIT_OPTIONS)
+def learn(errors, command, length, forgetting, clip, num, den, correction):  # pragma: no cover - compiled
+    """In place, per stream: ``errors``, ``command``, ``num`` (re, im), ``correction`` ``(N, 2)``;
+    ``den`` ``(N,)``; ``command`` of shape ``(0, 2)`` means ``(length, 0)`` for every stream."""
+    streams = den.shape[0]
+    clip2 = clip * clip
+    if command.shape[0] == 0:
+        for i in range(streams):
+            _update(i, length, 0.0, length * length, errors, forgetting, clip2, num, den, correction)
+    else:
+        for i in range(streams):
+            cx, cy = command[i, 0], command[i, 1]
+            _update(i, cx, cy, cx * cx + cy * cy, errors, forgetting, clip2, num, den, correction)
+    for i in range(streams):  # the turn and the gain: a loop of its own, free of the update's branches
+        gx, gy = correction[i, 0], correction[i, 1]
+        correction[i, 0] = atan2(gy, gx)
+        correction[i, 1] = math.sqrt(gx * gx + gy * gy) - 1.0
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def _update(i, cx, cy, c2, errors, forgetting, clip2, num, den, correction):  # pragma: no cover - compiled
+    """One stream's sums ``N``, ``D``; ``ĝ = N/D`` left in ``correction[i]`` (for the turn and gain)."""
+    ox, oy = cx - errors[i, 0], cy - errors[i, 1]  # the observed displacement o = c − e
+    d = den[i]
+    known = d > 0.0
+    inv = 1.0 / d if known else 0.0
+    gx = num[i, 0] * inv if known else 1.0
+    gy = num[i, 1] * inv if known else 0.0
+    rx = ox - (gx * cx - gy * cy)  # ρ c = o − ĝ c
+    ry = oy - (gx * cy + gy * cx)
+    r2 = rx * rx + ry * ry
+    weight = c2 / (r2 if r2 >= 1e-300 else 1e-300) * clip2
+    weight = math.sqrt(weight if weight <= 1.0 else 1.0)
+    nx = num[i, 0] * forgetting + (ox * cx + oy * cy) * weight  # N ← λ N + w o c̄
+    ny = num[i, 1] * forgetting + (oy * cx - ox * cy) * weight
+    d = d * forgetting + weight * c2  # D ← λ D + w |c|²
+    num[i, 0], num[i, 1], den[i] = nx, ny, d
+    known = d > 0.0
+    inv = 1.0 / d if known else 0.0
+    correction[i, 0] = nx * inv if known else 1.0
+    correction[i, 1] = ny * inv if known else 0.0
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def _cos_sin(x):  # pragma: no cover - compiled
+    """``(cos x, sin x)`` for |x| ≤ 2π without a libm call (so that the loop vectorises): Taylor to
+    x⁸ / x⁹ on x/64, then six double-angle steps (relative error ~1e-14)."""
+    u = x * (1.0 / 64.0)
+    z = u * u
+    c = 1.0 - z * (0.5 - z * (1.0 / 24 - z * (1.0 / 720 - z * (1.0 / 40320))))
+    s = u * (1.0 - z * (1.0 / 6 - z * (1.0 / 120 - z * (1.0 / 5040 - z * (1.0 / 362880)))))
+    for _ in range(6):
+        c, s = c * c - s * s, 2.0 * s * c
+    return c, s
+
+
+@numba.njit(**JIT_OPTIONS)
+def learn_drift(errors, command, length, forgetting, clip, rate_unit, gain, angle, heading,
+                correction):  # pragma: no cover - compiled
+    """:class:`~driftlab.learners.heading_drift.HeadingDrift`'s step, in place: ``errors``,
+    ``command`` (``(0, 2)``: ``(length, 0)`` for all), ``correction`` ``(N, 2)``; ``gain``
+    ``(2, N)``, ``angle`` ``(5, N)``, ``heading`` ``(3, N)`` (component-first).  In phases, each a
+    loop along the batch over a few arrays (so that it vectorises)."""
+    streams = gain.shape[1]
+    h = 1.0 / rate_unit
+    inv_l2 = 1.0 / (length * length)
+    default = command.shape[0] == 0
+    a00, a01, a11, b0, b1 = angle[0], angle[1], angle[2], angle[3], angle[4]
+    theta, cos_h, sin_h = heading[0], heading[1], heading[2]
+    g0, g1 = gain[0], gain[1]
+    # 1. the normal equations moved to this sample's time (τ → τ − 1 sample)
+    for i in range(streams):
+        b1[i] = b1[i] - h * b0[i]
+        a11[i] = a11[i] + (h * h * a00[i] - 2.0 * h * a01[i])
+        a01[i] = a01[i] - h * a00[i]
+    # 2. the sample against the prediction: its angle off it, its weight, |y|
+    for i in range(streams):
+        cx = length if default else command[i, 0]
+        cy = 0.0 if default else command[i, 1]
+        ox, oy = cx - errors[i, 0], cy - errors[i, 1]
+        c2 = cx * cx + cy * cy
+        inv_c2 = 1.0 / (c2 if c2 > 0.0 else 1.0)
+        yx, yy = (ox * cx + oy * cy) * inv_c2, (oy * cx - ox * cy) * inv_c2
+        inv_k = g0[i] / g1[i] if g0[i] > 0.0 and g1[i] > 0.0 else 1.0
+        rx = (yx * cos_h[i] + yy * sin_h[i]) * inv_k
+        ry = (yy * cos_h[i] - yx * sin_h[i]) * inv_k
+        size = math.sqrt((rx - 1.0) * (rx - 1.0) + ry * ry)
+        weight = c2 * inv_l2 * min(1.0, clip / max(size, 1e-300))
+        observed = theta[i] + atan2(ry, rx)
+        g0[i] = g0[i] * forgetting + weight
+        g1[i] = g1[i] * forgetting + weight * math.sqrt(yx * yx + yy * yy)
+        a00[i] = a00[i] * forgetting + weight
+        b0[i] = b0[i] * forgetting + weight * observed
+    for i in range(streams):
+        a01[i] = a01[i] * forgetting
+        a11[i] = a11[i] * forgetting
+        b1[i] = b1[i] * forgetting
+    # 3. the next sample's heading, its rotor turned by the change, the correction
+    for i in range(streams):
+        det = a00[i] * a11[i] - a01[i] * a01[i]
+        inv_det = 1.0 / (det if det > 0.0 else 1.0)
+        level = b0[i] / a00[i] if a00[i] > 0.0 else 0.0
+        fit = (a11[i] * b0[i] - a01[i] * b1[i]) * inv_det + (a00[i] * b1[i] - a01[i] * b0[i]) * inv_det * h
+        theta_next = fit if det > 0.0 else level
+        cos_t, sin_t = _cos_sin(theta_next - theta[i])
+        cos_n = cos_h[i] * cos_t - sin_h[i] * sin_t
+        sin_n = sin_h[i] * cos_t + cos_h[i] * sin_t
+        inv_norm = 1.0 / math.sqrt(cos_n * cos_n + sin_n * sin_n)
+        theta[i] = theta_next
+        cos_h[i] = cos_n * inv_norm
+        sin_h[i] = sin_n * inv_norm
+        correction[i, 0] = theta_next
+        correction[i, 1] = (g1[i] / g0[i] if g0[i] > 0.0 else 1.0) - 1.0
