@@ -84,20 +84,22 @@ TOLERANCE = 8.0  # deg/√s: the recovered carpet heading noise is within this o
 def test_fit_sim_recovers_a_known_parameter_from_passes(tmp_path):
     """A fleet whose carpet turns the shell with a known heading noise generates passes (two
     seeds, written as a run directory); fitting from a start far off recovers the noise within
-    TOLERANCE, on the same seeds (common random numbers: the loss is near 0 at the truth)."""
+    TOLERANCE, on the same seeds (common random numbers: the loss is near 0 at the truth).  The
+    carpet's noise saturates at 10 cm/s here, so that it shapes these short runs strongly (the
+    shipped carpet's saturates near 20 cm/s: a weaker effect that a few minutes do not pin down)."""
+    carpet = replace(DEFAULT_FLEET.floors["carpet"], heading_noise_saturation_cm_s=10.0)
     truth = replace(DEFAULT_FLEET, floors={**DEFAULT_FLEET.floors,
-                                           "carpet": replace(DEFAULT_FLEET.floors["carpet"],
-                                                             heading_noise_deg_sqrt_s=TRUE_NOISE)})
+                                           "carpet": replace(carpet, heading_noise_deg_sqrt_s=TRUE_NOISE)})
     settings = (SETTINGS[5], SETTINGS[3])  # periodic calibration; r = 50 and r = 20
     runs = [s.run("PGW", "default") for s in settings for _ in (0, 1)]
     seeds = [0, 1] * len(settings)
-    minutes = 3.0
+    minutes = 6.0
     result = simulate_arena(runs, run_seeds=seeds, max_minutes=minutes, fleet=truth)
     write_run_dir(tmp_path / "run", runs, result)
     cells = cells_from_run_dirs([tmp_path / "run"])
     assert len(cells) == 2 and all(c.samples >= 4 for c in cells)
-    carpet = replace(DEFAULT_FLEET.floors["carpet"], heading_noise_deg_sqrt_s=5.0)
-    start = replace(DEFAULT_FLEET, floors={**DEFAULT_FLEET.floors, "carpet": carpet})
+    start = replace(DEFAULT_FLEET, floors={**DEFAULT_FLEET.floors,
+                                           "carpet": replace(carpet, heading_noise_deg_sqrt_s=5.0)})
     progress = []
     fit = fit_sim(cells, fleet=start, space=[FitParameter("heading_noise_deg_sqrt_s", 0.0, 60.0, floor="carpet")],
                   seeds=[0, 1], minutes=minutes, max_evals=18, popsize=6, on_progress=progress.append)

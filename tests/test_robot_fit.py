@@ -92,6 +92,23 @@ def test_rcs_drift_between_runs_rotates_the_runs_about_the_start() -> None:
     assert np.all(errors[1:, 1] > 0)
 
 
+def test_a_sagging_battery_makes_the_later_runs_fall_short_of_the_first() -> None:
+    # The battery drains through the session (straight_drive.session_charge) and the speed falls
+    # with it (battery_speed_sag): run k covers L·(1 − sag·(1 − c_k)) against the first run's L,
+    # so e_x,k = L·sag·(1 − c_k) > 0, growing with distance; without sag the runs are identical.
+    from driftlab.robot.straight_drive import session_charge
+
+    params = RobotParams(battery_speed_sag=0.3, max_accel_cm_s2=1000.0)
+    for distance in (50, 100):
+        errors = straight_drive(params, Surface(), distance, np.random.default_rng(0))
+        charge = session_charge(params, distance)
+        length = speed_to_cm_s(32) * DRIVE_DURATION_S[distance]
+        np.testing.assert_allclose(errors[:, 0], length * 0.3 * (1 - charge), rtol=0.02, atol=1e-6)
+        np.testing.assert_allclose(errors[:, 1], 0.0, atol=1e-9)
+    still = straight_drive(replace(params, battery_speed_sag=0.0), Surface(), 50, np.random.default_rng(0))
+    np.testing.assert_allclose(still, 0.0, atol=1e-9)
+
+
 def test_published_moments_scatter_as_the_protocol_predicts() -> None:
     # For exchangeable runs of std σ, the mean error p_1 − p̄ has std σ√(1 − 1/n) and the
     # sample std of normal errors has std σ/√(2(n − 1)) (Moments.standard_errors).  Check both
@@ -140,7 +157,7 @@ def z_scores(target: Moments, simulated: tuple[np.ndarray, np.ndarray]) -> dict[
 
 #: What the shipped fleet achieves on Table 4.3 in expectation (issue 10's bar: 16 of 18 means
 #: inside the simulated 95 % interval, every σ within ±30 %); see the README and the arena report.
-EXPECTED_INSIDE, EXPECTED_SIGMA_OK = 12, 14  # seeds 0–3 give 12–14 and 14–15
+EXPECTED_INSIDE, EXPECTED_SIGMA_OK = 14, 14  # seed 0 gives 15 and 15; seeds 0–4 give 13–15 and 13–15
 
 
 def test_the_fleet_reproduces_table_4_3_in_expectation() -> None:
@@ -156,8 +173,9 @@ def test_the_fleet_reproduces_table_4_3_in_expectation() -> None:
         inside += int(((target.mean_cm >= iv.low) & (target.mean_cm <= iv.high)).sum())
         close += int((np.abs(iv.sigma / target.std_cm - 1) <= 0.3).sum())
     assert inside >= EXPECTED_INSIDE and close >= EXPECTED_SIGMA_OK, (inside, close)
-    # The directional drift: the fleet's PGW and YRB drift one way, so the simulated means have
-    # the published means' consistent sign on the lateral axis (y > 0) more often than not.
+    # The published means' side (x > 0, y > 0): the simulated intervals are centred above 0 more
+    # often than not, mostly on x, where the battery's sag makes the later runs fall short of the
+    # first (the lateral sign is not reproduced: docs/decisions.md, decision 22).
     positive = [np.mean(iv.low + iv.high > 0) for iv in intervals.values()]
     assert np.mean(positive) > 0.5
 

@@ -23,6 +23,11 @@ How.  Simulation-based optimisation:
   not rewarded for it, and capped at :data:`SPREAD_CAP` of the target so that an erratic one
   cannot make its z small by scattering), and the loss is the mean of ``z²`` capped at
   :data:`Z_CAP`² per statistic (a cell whose robot circled all run cannot dominate);
+- **plus the tables' medians**: cells that name their table (the thesis's CSV does) are also
+  compared as a table — the median μ_d and σ_d over its cells and the share of cells with
+  MAE > 0, each seed's value averaged over the seeds, in units of the band it should lie in
+  (:data:`TABLE_BANDS`) — and the mean of those z² is added (:data:`TABLE_WEIGHT`).  A published
+  cell is one run of one robot; what a table's cells agree on is what a fleet should reproduce;
 - **the optimiser** is SciPy's ``differential_evolution`` (derivative-free, global, bounded),
   with ``vectorized=True``: a whole population — every candidate × seed × cell — is **one
   batch** of the vectorised arena simulation, which is what makes the fit affordable.
@@ -62,6 +67,16 @@ SPREAD_CAP = {"mu_d": 0.25, "sigma_d": 0.75, "mae": 0.75}
 Z_CAP = 6.0
 #: z given to a statistic the simulation could not produce (fewer than two passes).
 Z_MISSING = Z_CAP
+#: The table-level statistics (cells that name their ``table``, two or more of them): the median
+#: μ_d and σ_d over the table's cells and the share (%) of its cells with MAE > 0, each compared
+#: with the same statistic of the targets in units of its band (issue 10's acceptance: μ_d within
+#: ±8 %, σ_d within ×0.6–1.6, the share within ±30 points), so |z| ≤ 1 is inside the band.
+TABLE_STATISTICS = ("median mu_d", "median sigma_d", "MAE share")
+TABLE_BANDS = {"median mu_d": 0.08, "median sigma_d": float(np.log(1.6)), "MAE share": 30.0}
+#: How much the table-level statistics weigh in the loss against the per-cell ones (1: the mean of
+#: their z² counts as much as the mean over every cell and statistic).  A published cell is one run,
+#: as wide as its robot's luck; a table's medians are what its cells agree on.
+TABLE_WEIGHT = 1.0
 #: The columns of a cells CSV (``table`` is optional).
 CELL_COLUMNS = ("robot", "floor", "periodic", "u", "r", "learner", "mu_d", "sigma_d", "mae", "samples")
 
@@ -215,12 +230,16 @@ class FitParameter:
 
 #: What ``fit-sim`` fits by default (and what the shipped fleet was fitted over): the shared
 #: command latency and session-to-session spread of the heading-reference drift rate, each
-#: fitted robot's heading-controller gain, and the carpet's heading noise and start kick.
+#: fitted robot's heading-controller gain, and the carpet's heading noise, the speed below which
+#: that noise saturates, and its start kick.  The latency spans camera exposure and transfer
+#: (up to a frame, 67 ms at 15 frames/s), tracking and the controller, and the Bluetooth link
+#: (60–120 ms for a spherov2 command).
 DEFAULT_SPACE: tuple[FitParameter, ...] = (
-    FitParameter("command_latency_s", 0.06, 0.18),
+    FitParameter("command_latency_s", 0.06, 0.25),
     FitParameter("rcs_drift_sd_deg_min", 0.3, 2.0),
     FitParameter("heading_gain_per_s", 1.6, 3.0, "*"),
     FitParameter("heading_noise_deg_sqrt_s", 10.0, 40.0, floor="carpet"),
+    FitParameter("heading_noise_saturation_cm_s", 10.0, 20.0, floor="carpet"),
     FitParameter("start_kick_deg", 2.0, 25.0, floor="carpet"),
 )
 
@@ -252,6 +271,18 @@ class CellFit:
 
 
 @dataclass(frozen=True)
+class TableFit:
+    """One table after the fit: per table statistic (:data:`TABLE_STATISTICS`), the target's value,
+    the fitted mean over the seeds (each seed's value over the table's simulated cells) and z."""
+
+    table: str
+    cells: int
+    target: dict[str, float]
+    mean: dict[str, float]
+    z: dict[str, float]
+
+
+@dataclass(frozen=True)
 class SimFit:
     """The result of :func:`fit_sim`."""
 
@@ -265,6 +296,7 @@ class SimFit:
     seeds: tuple[int, ...]
     minutes: float
     message: str
+    tables: tuple[TableFit, ...] = ()
 
 
 class _Evaluator:
@@ -339,9 +371,52 @@ class _Evaluator:
         z = np.where(np.isfinite(z), z, Z_MISSING)
         return mean, spread, z
 
+    def tables(self) -> dict[str, np.ndarray]:
+        """The indices of the cells of each named table with at least two cells."""
+        groups: dict[str, list[int]] = {}
+        for i, c in enumerate(self.cells):
+            if c.table:
+                groups.setdefault(c.table, []).append(i)
+        return {t: np.array(ix) for t, ix in groups.items() if len(ix) >= 2}
+
+    def table_summary(self, sims: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per table: (target ``(3,)``, fitted mean over seeds ``(S, 3)``, z ``(S, 3)``) of
+        :data:`TABLE_STATISTICS`."""
+        out = {}
+        bands = np.array([TABLE_BANDS[s] for s in TABLE_STATISTICS])
+        for table, ix in self.tables().items():
+            target = _table_stats(np.array([[self.cells[i].target(s) for s in STATISTICS] for i in ix]))
+            with np.errstate(invalid="ignore"), warnings_off():
+                per_seed = np.stack([_table_stats(sims[:, ix, k, :3]) for k in range(sims.shape[2])], axis=1)
+                mean = np.nanmean(per_seed, axis=1)
+            ratio = np.log(np.maximum(mean[:, 1], 1e-9) / target[1])
+            z = np.column_stack(((mean[:, 0] / target[0] - 1.0), ratio, mean[:, 2] - target[2])) / bands
+            out[table] = (target, mean, np.where(np.isfinite(z), z, Z_MISSING))
+        return out
+
     def loss(self, xs: np.ndarray) -> np.ndarray:
-        _, _, z = self.summarise(self.simulate(xs))
-        return np.mean(np.minimum(z**2, Z_CAP**2), axis=(1, 2))
+        return self.losses(self.simulate(xs))
+
+    def losses(self, sims: np.ndarray) -> np.ndarray:
+        """The loss of each candidate of ``sims``: the cells' mean capped z², plus
+        :data:`TABLE_WEIGHT` × the tables' (module docstring)."""
+        _, _, z = self.summarise(sims)
+        loss = np.mean(np.minimum(z**2, Z_CAP**2), axis=(1, 2))
+        tables = self.table_summary(sims)
+        if tables:
+            zt = np.stack([z for _, _, z in tables.values()], axis=1)
+            loss = loss + TABLE_WEIGHT * np.mean(np.minimum(zt**2, Z_CAP**2), axis=(1, 2))
+        return loss
+
+
+def _table_stats(stats: np.ndarray) -> np.ndarray:
+    """``(..., 3)``: over the cells axis (−2) of ``(..., cells, 3)`` μ_d, σ_d, MAE: the median μ_d,
+    the median σ_d and the share (%) of cells with MAE > 0 (a cell without passes counts as MAE > 0)."""
+    with np.errstate(invalid="ignore"), warnings_off():
+        mu = np.nanmedian(stats[..., 0], axis=-1)
+        sd = np.nanmedian(stats[..., 1], axis=-1)
+    share = 100.0 * np.mean(~(stats[..., 2] <= 0), axis=-1)
+    return np.stack((mu, sd, share), axis=-1)
 
 
 class warnings_off:
@@ -423,12 +498,15 @@ def fit_sim(cells: Sequence[Cell], *, fleet: Fleet | None = None, space: Sequenc
         x_best, message = solution.x, str(solution.message)
     final = evaluator.simulate(np.vstack([x0, x_best]))
     mean, spread, z = evaluator.summarise(final)
-    losses = np.mean(np.minimum(z**2, Z_CAP**2), axis=(1, 2))
+    losses = evaluator.losses(final)
     fits = tuple(CellFit(c, dict(zip(STATISTICS, mean[1, i])), dict(zip(STATISTICS, spread[1, i])),
                          dict(zip(STATISTICS, z[1, i])), float(np.mean(final[1, i, :, 3])))
                  for i, c in enumerate(cells))
+    tables = tuple(TableFit(t, len(evaluator.tables()[t]), dict(zip(TABLE_STATISTICS, target)),
+                            dict(zip(TABLE_STATISTICS, fitted[1])), dict(zip(TABLE_STATISTICS, zt[1])))
+                   for t, (target, fitted, zt) in evaluator.table_summary(final).items())
     return SimFit(evaluator.fleet_of(x_best), tuple(parameters), np.asarray(x_best), float(losses[0]),
-                  float(losses[1]), fits, evaluator.evaluations, tuple(seed_list), float(minutes), message)
+                  float(losses[1]), fits, evaluator.evaluations, tuple(seed_list), float(minutes), message, tables)
 
 
 def _start_value(p: FitParameter, fleet: Fleet, cells: Sequence[Cell], start: Mapping[str, float] | None) -> float:
@@ -464,4 +542,7 @@ def fit_table(fit: SimFit) -> list[str]:
             fitted = "–" if not math.isfinite(m) else f"{m:.0f} ± {sp:.0f}"
             parts.append(f"{cf.cell.target(s):>11.0f} {fitted:>15} {z:>+5.1f}")
         lines.append(f"{cell_label(cf.cell):<34} " + "  ".join(parts))
+    for tf in fit.tables:
+        lines.append(f"Table {tf.table} ({tf.cells} cells): " + ", ".join(
+            f"{s} {tf.target[s]:.0f} target, {tf.mean[s]:.0f} fitted, z {tf.z[s]:+.1f}" for s in TABLE_STATISTICS))
     return lines

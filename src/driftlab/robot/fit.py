@@ -8,6 +8,9 @@ factor.  The table cannot identify them, so they are kept as given.  What the mo
 - ``RobotParams.rcs_drift_deg_min`` (per robot, shared by its floors): the RCS drifts between
   runs and turns later runs away from the first, which sets the mean lateral error (and, through
   ``1 − cos``, a little of the longitudinal one) and adds lateral scatter growing with distance;
+- ``RobotParams.battery_speed_sag`` (per robot): the battery drains through the session and the
+  later runs are slower and shorter than the first, which sets the mean longitudinal error
+  (growing with distance);
 - ``Surface.start_kick_deg`` (per floor): lateral scatter that does not grow with distance;
 - ``Surface.grip_delay_s`` (per floor): longitudinal scatter that does not grow with distance;
 - ``Surface.slip_sd`` (per floor): longitudinal scatter that grows with distance.
@@ -75,7 +78,7 @@ MomentKey = tuple[Setting, str, int]  # (setting, "mean" or "std", axis 0 = x or
 _TOLERANCE = 1e-3
 
 # Fitted fields, each with the scale that makes its optimiser variable O(1).
-_ROBOT_FIELDS = (("rcs_drift_deg_min", 1.0),)
+_ROBOT_FIELDS = (("rcs_drift_deg_min", 1.0), ("battery_speed_sag", 0.1))
 _FLOOR_FIELDS = (("start_kick_deg", 10.0), ("grip_delay_s", 0.1), ("slip_sd", 0.02))
 
 
@@ -115,7 +118,8 @@ class FitRow:
 class RobotFit:
     """The result of :func:`fit_robot`: the robot, its own floors, the rows and the optimiser's report.
 
-    ``parameter_names``: the fitted parameters, ``"rcs_drift_deg_min"`` and ``"<floor>.<field>"``.
+    ``parameter_names``: the fitted parameters, ``"rcs_drift_deg_min"``, ``"battery_speed_sag"`` and
+    ``"<floor>.<field>"``.
     ``jacobian``: ``(4·rows, parameters)``, the derivative of the residuals (row by row: z of
     mean x, mean y, std x, std y) with respect to each parameter in its own unit.  Where the
     problem is well posed, ``(JᵀJ)⁻¹`` is the Gauss–Newton covariance of the parameters under
@@ -185,6 +189,16 @@ def expected_moment_spread(
 #: 95 % of the simulated ones (±1.96 of their spread), a published σ within ±30 % of the expected.
 EXPECTATION_Z = 1.96
 EXPECTATION_SIGMA = 0.3
+#: The ``"expectation"`` residual ``r`` (|r| ≤ 1: inside the band) enters the least squares as
+#: ``sign(r)·max(|r| − HINGE, 0) + HINGE_SLOPE·r``: a moment well inside its band costs little, one
+#: outside it costs fully, so the fit puts as many moments as it can inside their bands instead of
+#: trading a moment far inside for one just outside.
+HINGE = 0.6
+HINGE_SLOPE = 0.2
+
+
+def _hinge(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.sign(r) * np.maximum(np.abs(r) - HINGE, 0.0) + HINGE_SLOPE * r
 
 
 def fit_robot(
@@ -204,14 +218,14 @@ def fit_robot(
     deviation; ``"expectation"`` asks for Table 4.3 *in expectation*: a mean's residual is its
     distance from the expected published mean in units of 1.96 × the simulated spread of that
     mean (|r| ≤ 1: inside the simulated 95 % interval), a σ's its relative distance in units of
-    30 % (|r| ≤ 1: within ±30 %).  The robot's session-to-session drift spread
+    30 % (|r| ≤ 1: within ±30 %), each through the hinge of :data:`HINGE`.  The robot's session-to-session drift spread
     (``rcs_drift_sd_deg_min``) is kept as given, so the published means' consistent sign comes
     from the fitted directional rate.
 
     Args:
         targets: the moments to reproduce, by (floor name, distance_cm in {50, 100}).
         params: the robot's starting parameters (default :class:`RobotParams`); all but
-            ``rcs_drift_deg_min`` are kept.
+            ``rcs_drift_deg_min`` and ``battery_speed_sag`` are kept.
         surfaces: starting floors by name (default :data:`SURFACES`); all but ``start_kick_deg``,
             ``grip_delay_s`` and ``slip_sd`` are kept.
         seed: the common-random-numbers seed of the objective.
@@ -262,8 +276,8 @@ def fit_robot(
             out = []
             for s in settings:
                 mean, std, spread = simulated[s]
-                out += [(mean - targets[s].mean_cm) / (EXPECTATION_Z * np.maximum(spread, 1e-3)),
-                        (std / targets[s].std_cm - 1.0) / EXPECTATION_SIGMA]
+                out += [_hinge((mean - targets[s].mean_cm) / (EXPECTATION_Z * np.maximum(spread, 1e-3))),
+                        _hinge((std / targets[s].std_cm - 1.0) / EXPECTATION_SIGMA)]
             return np.concatenate(out)
         return np.concatenate([np.concatenate((row.z_mean, row.z_std)) for row in rows(x)])
 

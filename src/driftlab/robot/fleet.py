@@ -8,15 +8,17 @@ to reproduce what the thesis reports of them:
   error of 3–7° at speed 32 under the heading controller): learning helped them (§6.5);
 - PGW, GWP: nearly accurate (mismatch ≤ 0.3 %): learning could only hurt them (§6.5);
 - OOP: a defective battery that lasts 8 min instead of 40–60 (§6.2);
-- PGW, YRB: the directional RCS drift rate, and their own versions of the floors they were
-  measured on, are fitted to Table 4.3 *in expectation* (:data:`FITTED_FLOORS`); their other
-  parameters are not identified by the table (the first run is the reference, §4.1).
+- PGW, YRB: the directional RCS drift rate, the battery's speed sag, and their own versions of
+  the floors they were measured on, are fitted to Table 4.3 *in expectation*
+  (:data:`FITTED_FLOORS`); their other parameters are not identified by the table (the first run
+  is the reference, §4.1).
 
 The arena dynamics are fitted with ``driftlab fit-sim`` to Tables 6.3, 6.4 and 6.7 and to
 nothing else (:data:`ARENA_FIT`): the command latency and the session-to-session spread of
 the drift rate (shared by every robot), GPR's, PGW's and WBR's heading-controller gains, and
-the carpet's heading noise and start kick (:data:`~driftlab.robot.params.SURFACES`).  GGY, GWP,
-OBO and OOP, which those tables do not measure, keep their chosen gains.
+the carpet's heading noise, its saturation speed and its start kick
+(:data:`~driftlab.robot.params.SURFACES`).  GGY, GWP, OBO and OOP, which those tables do not
+measure, keep their chosen gains.
 
 Common to all: RCS random walk 0.2 deg/√min, position noise 0.5 cm/√m, battery idle draw 0.9,
 command latency :data:`COMMAND_LATENCY_S`, drift-rate spread :data:`RCS_DRIFT_SD_DEG_MIN`.
@@ -61,18 +63,24 @@ def _robot(**values: float) -> RobotParams:
                        rcs_drift_sd_deg_min=RCS_DRIFT_SD_DEG_MIN, **values)
 
 
-#: How the arena dynamics were fitted (rounded to 4 significant digits below):
-#:   driftlab fit-sim --seeds 2 --minutes 20 --max-evals 80 --popsize 10            (a first pass)
-#:   driftlab fit-sim --fleet FIRST.json --seeds 2 --minutes 35 --max-evals 48 --popsize 8 --seed 1 \
-#:       --param command_latency_s=0.06:0.14 --param rcs_drift_sd_deg_min=0.3:1.2 \
+#: How the arena dynamics were fitted (rounded to 4 significant digits below), on the thesis's
+#: Tables 6.3, 6.4 and 6.7 (src/driftlab/data/thesis_cells.csv), issue 10 (docs/decisions.md,
+#: decision 22).  START is the previous fleet with command_latency_s = 0.2 and the carpet's
+#: heading_noise_saturation_cm_s = 20 and start_kick_deg = 3, where a hand exploration of the
+#: saturation and the latency put all three tables' medians in their bands:
+#:   driftlab fit-sim --fleet START.json --seeds 2 --minutes 35 --max-evals 32 --popsize 8 --seed 2 \
+#:       --param command_latency_s=0.12:0.25 --param rcs_drift_sd_deg_min=0.3:1.2 \
 #:       --param '*.heading_gain_per_s=1.8:3.0' --param carpet.heading_noise_deg_sqrt_s=15:35 \
-#:       --param carpet.start_kick_deg=2:20
-#: on the thesis's Tables 6.3, 6.4 and 6.7 (src/driftlab/data/thesis_cells.csv); loss 14.1 → 10.5.
+#:       --param carpet.heading_noise_saturation_cm_s=14:20 --param carpet.start_kick_deg=2:10
+#: (per-cell loss only: 12.7 → 10.0, but Table 6.3's MAE share fell to 62 %: the cells' loss traded
+#: the table away); its result with the latency, saturation and kick back at START's values, then
+#: the same command with the tables' medians in the loss (TABLE_STATISTICS), --seed 3,
+#: --max-evals 40, --param carpet.heading_noise_saturation_cm_s=12:20: loss 16.0 → 9.73.
 ARENA_FIT = "fit-sim on Tables 6.3, 6.4, 6.7"
-#: Camera + tracking + controller + Bluetooth, s (fitted; a spherov2 command takes 60–120 ms).
-COMMAND_LATENCY_S = 0.09682
+#: Camera frame + tracking + controller + Bluetooth, s (fitted; a spherov2 command takes 60–120 ms).
+COMMAND_LATENCY_S = 0.1621
 #: The session-to-session spread of every robot's RCS drift rate, deg/min (fitted).
-RCS_DRIFT_SD_DEG_MIN = 0.5276
+RCS_DRIFT_SD_DEG_MIN = 1.055
 
 
 #: The fleet's batteries: the electronics, LED and radio draw most of the charge, so the arena
@@ -83,17 +91,18 @@ BATTERY_IDLE_DRAW = 0.9
 #: The seed of the fits below.
 FIT_SEED = 0
 
-# PGW and YRB: rcs_drift_deg_min and FITTED_FLOORS (rounded to 4 significant digits) come from
-#   fit_robot(table_4_3(name), FLEET[name], FITTED_FLOORS[name], seed=FIT_SEED,
-#             runs_in_objective=1000, objective="expectation")
-# started from the earlier table fit (rate −0.4558 / −0.4730 deg/min) with the drift spread
-# fixed at RCS_DRIFT_SD_DEG_MIN; tests/test_robot_fit.py checks Table 4.3 in expectation.
+# PGW and YRB: rcs_drift_deg_min, battery_speed_sag and FITTED_FLOORS (rounded to 4 significant
+# digits) come from
+#   fit_robot(table_4_3(name), replace(FLEET[name], battery_speed_sag=0.15), FITTED_FLOORS[name],
+#             seed=FIT_SEED, runs_in_objective=1000, objective="expectation")
+# started from the earlier fit with the drift spread fixed at RCS_DRIFT_SD_DEG_MIN;
+# tests/test_robot_fit.py checks Table 4.3 in expectation.
 FLEET: dict[str, RobotParams] = {
-    "GPR": _robot(speed_gain=1.02, wheel_mismatch=0.030, heading_gain_per_s=2.243,
+    "GPR": _robot(speed_gain=1.02, wheel_mismatch=0.030, heading_gain_per_s=1.844,
                   rcs_drift_deg_min=-1.0, battery_runtime_min=50.0),
-    "PGW": _robot(speed_gain=0.99, wheel_mismatch=0.002, heading_gain_per_s=2.879,
-                  rcs_drift_deg_min=-0.2443, battery_runtime_min=55.0),
-    "WBR": _robot(speed_gain=0.97, wheel_mismatch=-0.025, heading_gain_per_s=2.383,
+    "PGW": _robot(speed_gain=0.99, wheel_mismatch=0.002, heading_gain_per_s=2.864,
+                  rcs_drift_deg_min=0.2284, battery_runtime_min=55.0, battery_speed_sag=0.1579),
+    "WBR": _robot(speed_gain=0.97, wheel_mismatch=-0.025, heading_gain_per_s=2.236,
                   rcs_drift_deg_min=0.8, battery_runtime_min=48.0),
     "GGY": _robot(speed_gain=1.03, wheel_mismatch=0.020, heading_gain_per_s=2.2,
                   rcs_drift_deg_min=-0.6, battery_runtime_min=42.0),
@@ -104,19 +113,19 @@ FLEET: dict[str, RobotParams] = {
     "OOP": _robot(speed_gain=1.01, wheel_mismatch=0.010, heading_gain_per_s=2.0,
                   rcs_drift_deg_min=-0.5, battery_runtime_min=8.0),
     "YRB": _robot(speed_gain=1.00, wheel_mismatch=0.012, heading_gain_per_s=2.0,
-                  rcs_drift_deg_min=-0.6886, battery_runtime_min=52.0),
+                  rcs_drift_deg_min=-0.1529, battery_runtime_min=52.0, battery_speed_sag=0.09859),
 }
 
 #: Each fitted robot's own version of the floors it was measured on (see the fit above).
 FITTED_FLOORS: dict[str, dict[str, Surface]] = {
     "PGW": {
-        "ideal": replace(SURFACES["ideal"], grip_delay_s=0.1082, slip_sd=0.004843, start_kick_deg=0.05488),
-        "pvc": replace(SURFACES["pvc"], grip_delay_s=0.1214, slip_sd=0.000001259, start_kick_deg=31.94),
-        "mat": replace(SURFACES["mat"], grip_delay_s=0.000002892, slip_sd=0.03042, start_kick_deg=27.93),
+        "ideal": replace(SURFACES["ideal"], grip_delay_s=0.105, slip_sd=0.004828, start_kick_deg=0.2239),
+        "pvc": replace(SURFACES["pvc"], grip_delay_s=0.1251, slip_sd=1.255e-06, start_kick_deg=41.5),
+        "mat": replace(SURFACES["mat"], grip_delay_s=0.01571, slip_sd=0.02723, start_kick_deg=28.02),
     },
     "YRB": {
-        "pvc": replace(SURFACES["pvc"], grip_delay_s=0.00007269, slip_sd=0.03716, start_kick_deg=66.19),
-        "mat": replace(SURFACES["mat"], grip_delay_s=0.07932, slip_sd=0.02219, start_kick_deg=16.39),
+        "pvc": replace(SURFACES["pvc"], grip_delay_s=0.1039, slip_sd=0.02365, start_kick_deg=66.6),
+        "mat": replace(SURFACES["mat"], grip_delay_s=0.08153, slip_sd=0.02283, start_kick_deg=13.7),
     },
 }
 

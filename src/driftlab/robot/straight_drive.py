@@ -25,6 +25,13 @@ drifted over ``k·run_interval_s`` seconds (:func:`~driftlab.robot.model.rcs_dri
 drift law the plant applies during a run).  The drift rate of one experiment (one session
 of 30 runs) is ``rcs_drift_deg_min + rcs_drift_sd_deg_min·Z``, drawn once per experiment: a
 directional drift per robot whose rate varies from session to session.
+
+The battery drains through the session too: the first run starts fully charged, and run k
+with the charge left after k run intervals (at rest at the battery's idle draw, driving at
+speed 32 for the run's duration).  With a battery speed sag
+(``RobotParams.battery_speed_sag``) the later runs are a little slower and shorter than the
+first, the reference, so the mean longitudinal error is positive (Table 4.3: x > 0 in 8 of 9
+rows).
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ from driftlab.errors import DriftlabError
 from driftlab.noise.presets import PRESETS
 from driftlab.robot.model import SpheroModel, rcs_drift_rad
 from driftlab.robot.params import RobotParams, Surface
+from driftlab.sphero import SPEED_MAX
 from driftlab.validate import check_int, check_number
 
 #: The speed value of the motion analysis (thesis §4.1.1).
@@ -101,6 +109,18 @@ def table_4_3(robot: str) -> dict[tuple[str, int], Moments]:
     return rows
 
 
+def session_charge(params: RobotParams, distance_cm: int, runs: int = RUNS,
+                   run_interval_s: float = RUN_INTERVAL_S) -> NDArray[np.float64]:
+    """``(runs,)`` the battery's charge at the start of each run of a session (module docstring):
+    full for the first, then what k run intervals drained, at rest at the idle draw and driving at
+    speed 32 for the drive's duration (the drain law of :class:`RobotParams`)."""
+    drive_s = min(DRIVE_DURATION_S[distance_cm], run_interval_s)
+    idle = params.battery_idle_draw
+    per_run = (idle * run_interval_s + (1.0 - idle) * DRIVE_SPEED / SPEED_MAX * drive_s) / (
+        60.0 * params.battery_runtime_min)
+    return np.maximum(1.0 - per_run * np.arange(runs), 1e-3)
+
+
 def straight_drive_experiments(
     params: RobotParams,
     surface: Surface,
@@ -136,7 +156,8 @@ def straight_drive_experiments(
     heading_rad = np.concatenate((np.zeros((experiments, 1)), np.cumsum(drift, axis=1)), axis=1)
 
     robots = [replace(params, rcs_drift_deg_min=float(r), rcs_drift_sd_deg_min=0.0) for r in rate for _ in range(runs)]
-    model = SpheroModel(robots, surface, rng, heading_rad=heading_rad.ravel())
+    charge = np.tile(session_charge(params, distance_cm, runs, run_interval_s), experiments)
+    model = SpheroModel(robots, surface, rng, heading_rad=heading_rad.ravel(), battery_fraction=charge)
     model.roll(0.0, DRIVE_SPEED)
     for _ in range(round(DRIVE_DURATION_S[distance_cm] / dt_s)):
         model.step(dt_s)
