@@ -83,3 +83,17 @@ def test_bad_input(tmp_path, args, message):
                           capture_output=True, text=True)
     assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_pair_is_won_by_the_lowest_mae_then_sigma_among_runs_with_enough_passes():
+    from driftlab.experiments.winners import MIN_PASSES, pair_winner
+
+    def run(mae, sigma=5.0, samples=MIN_PASSES):
+        return {"mae": mae, "sigma_d": sigma, "samples": samples}
+
+    assert pair_winner({"default": run(3.0), "atc": run(2.0), "iam": run(2.5)}) == "atc"
+    assert pair_winner({"default": run(2.02), "atc": run(1.98, 4.0)}) == "atc"  # MAE ties at 0.1 px: σ_d decides
+    assert pair_winner({"default": run(2.0), "atc": run(2.0)}) == "default"  # a full tie: Default stays
+    assert pair_winner({"default": run(3.0), "atc": run(0.0, samples=MIN_PASSES - 1), "iam": run(2.0)}) == "iam"
+    assert pair_winner({"default": run(3.0, samples=MIN_PASSES - 1), "atc": run(0.0)}) is None  # undecided
+    assert pair_winner({"default": run(3.0), "atc": run(0.0, float("nan"))}) is None

@@ -195,6 +195,17 @@ def test_csv_targets_load_in_order(tmp_path: Path) -> None:
     assert trajectory.reference_distance_px == 400.0
 
 
+def test_waypoint_loop_from_targets_drives_them_in_order(tmp_path: Path) -> None:
+    square = [[500, 700], [900, 700], [900, 300], [500, 300]]
+    trajectory = Trajectory.from_targets(square)
+    for points in (trajectory.targets_px, trajectory.points_px, trajectory.control_points_px):
+        np.testing.assert_array_equal(points, square)
+    from_csv = Trajectory.from_csv(write(tmp_path, "x_px,y_px\n" + "".join(f"{x},{y}\n" for x, y in square)))
+    np.testing.assert_array_equal(from_csv.targets_px, trajectory.targets_px)
+    with pytest.raises(DriftlabError, match="m2_px"):
+        Trajectory.from_targets(square[:1] + square[2:])
+
+
 def test_csv_with_custom_measurement_points(tmp_path: Path) -> None:
     path = write(tmp_path, "x_px,y_px\n100,100\n700,100\n")
     trajectory = Trajectory.from_csv(path, m1_px=(100, 100), m2_px=(700, 100))

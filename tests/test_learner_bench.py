@@ -118,6 +118,20 @@ def test_same_seeds_write_the_same_csv(tmp_path):
     assert "## two-way" in (tmp_path / "a" / "report.md").read_text()
 
 
+def test_seeds_are_a_count_a_range_or_a_list(tmp_path):
+    common = ["bench", "learners", "--learners", "iam", "--scenarios", "constant", "--no-figures", "--quiet"]
+    for name, seeds in (("count", "4"), ("range", "0:4"), ("list", "0,3,7")):
+        assert run(*common, "--seeds", seeds, "--out", tmp_path / name).exit_code == 0
+    count, range_ = ((tmp_path / name / "leaderboard.csv").read_bytes() for name in ("count", "range"))
+    assert count == range_
+    assert "--seeds 4 --seed 0" in (tmp_path / "range" / "report.md").read_text()
+    assert "--seeds 0,3,7 --seed 0" in (tmp_path / "list" / "report.md").read_text()
+    some, all_ = (run_learner_bench(seeds=s, learners=["iam"], scenarios=["constant"]) for s in ((7, 0, 3), 8))
+    assert some.seeds == 3 and some.seed_list == (0, 3, 7)
+    for key, values in some.values.items():
+        np.testing.assert_allclose(values, all_.values[key][[0, 3, 7]], rtol=1e-12)
+
+
 def test_cli_writes_the_report_and_figures(tmp_path):
     result = run("bench", "learners", "--seeds", 3, "--learners", "IAM,kalman", "--scenarios", "step",
                  "--out", tmp_path / "out", "--quiet")
@@ -130,7 +144,9 @@ def test_cli_writes_the_report_and_figures(tmp_path):
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--seeds", 0], "Invalid value for '--seeds': 0 is not in the range x>=2"),
+    (["--seeds", 0], "Invalid value for '--seeds': seeds must be an integer >= 2, got 0"),
+    (["--seeds", "5:2"], "'5:2' is an empty range"),
+    (["--seeds", "3:4"], "1 seed(s) given: expected at least 2"),
     (["--seeds", "many"], "Invalid value for '--seeds'"),
     (["--learners", "iam,xyz"], "unknown learner 'xyz'"),
     (["--learners", "iam,,aia"], "is not a comma-separated list of learner names"),

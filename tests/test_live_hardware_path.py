@@ -294,7 +294,11 @@ def test_after_sigkill_the_emulated_robot_stops_itself(tmp_path, bluetooth):
                                 env={**os.environ, "DRIFTLAB_HOME": str(tmp_path)},
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            rolling = wait_until(lambda: bool(model.moving[0]) or proc.poll() is not None)
+            def driving() -> bool:  # rolling under a moving command (not in the instant a stop arrives)
+                drives = [c for c in toy.received() if c.name in ("roll", "drive_with_heading")]
+                return bool(model.moving[0]) and bool(drives) and drives[-1].args["speed"] > 0
+
+            rolling = wait_until(lambda: driving() or proc.poll() is not None)
         finally:
             proc.kill()
             _, stderr = proc.communicate()

@@ -381,6 +381,21 @@ class _Seeds(click.ParamType):
             self.fail(str(exc), param, ctx)
 
 
+class _SeedsOrCount(_Seeds):
+    """``bench learners --seeds``: a count N (seeds 0 … N−1) or the seeds of :class:`_Seeds`; at least 2."""
+
+    name = "N|START:STOP|S,S,..."
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        from driftlab.experiments.learner_bench import seed_list
+
+        try:
+            count = isinstance(value, int) or str(value).strip().isdigit()
+            return seed_list(int(value) if count else super().convert(value, param, ctx))
+        except DriftlabError as exc:
+            self.fail(str(exc), param, ctx)
+
+
 _SWEEP_ONLY = ("jobs", "scheduler", "dask_local", "resume", "batch_seeds")
 
 
@@ -930,10 +945,20 @@ def models_list() -> None:
     if not rows:
         click.echo(f"no models in {_store_path()}")
         return
-    click.echo(f"{'robot':<8} {'floor':<8} {'learner':<8} {'samples':>7}  {'correction (px)':<18}  updated")
+    click.echo(f"{'robot':<8} {'floor':<8} {'learner':<8} {'samples':>7}  {'correction':<28}  updated")
     for m in rows:
-        click.echo(f"{m.robot:<8} {m.floor:<8} {m.learner:<8} {m.samples:7d}  "
-                   f"{f'({m.correction_px[0]:+.2f}, {m.correction_px[1]:+.2f})':<18}  {m.updated}")
+        click.echo(f"{m.robot:<8} {m.floor:<8} {m.learner:<8} {m.samples:7d}  {_stored_correction(m):<28}  {m.updated}")
+
+
+def _stored_correction(model: Any) -> str:
+    """A stored model's correction in its own units: an offset learner's ``(x, y) px``; a transform
+    learner's (heading) turn ``δθ`` in rad and gain excess ``k − 1`` (the two numbers the store keeps)."""
+    try:
+        kind = model.learner_object().correction_kind
+    except DriftlabError:  # a model saved by another version: show the numbers as stored
+        kind = "offset"
+    a, b = model.correction_px
+    return f"turn {a:+.4f} rad, k-1 {b:+.4f}" if kind == "transform" else f"({a:+.2f}, {b:+.2f}) px"
 
 
 @models.command("show")
@@ -1111,8 +1136,9 @@ def bench() -> None:
 
 
 @bench.command("learners")
-@click.option("--seeds", type=click.IntRange(min=2), default=100, show_default=True,
-              help="Seeds per scenario (>= 2; the confidence intervals resample them).")
+@click.option("--seeds", type=_SeedsOrCount(), default="100", show_default=True,
+              help="Seeds per scenario: a count N (seeds 0..N-1), START:STOP (half-open) or a comma list; "
+                   "at least 2 (the confidence intervals resample them).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Root of every random draw.")
 @click.option("--learners", "learner_names", type=_NameList(_learner_names, "learner"), default=None,
               help="Comma-separated learners to bench [default: every registered one].")
@@ -1128,7 +1154,7 @@ def bench() -> None:
 @click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress and no summary.")
 @click.pass_context
-def bench_learners_cmd(ctx: click.Context, seeds: int, seed: int, learner_names: list[str] | None,
+def bench_learners_cmd(ctx: click.Context, seeds: tuple[int, ...], seed: int, learner_names: list[str] | None,
                        scenario_names: list[str] | None, out_dir: Path, arena: bool, arena_seeds: int,
                        max_minutes: float, no_figures: bool, quiet: bool) -> None:
     """Rank every learner on the point-mass scenarios (constant bias, step, ramp, heavy tails, the

@@ -110,7 +110,8 @@ def reproduce_arena(out_dir: str | Path, *, grid: str = "thesis", seed: int = 0,
     return Path(out_dir)
 
 
-def bench_learners(out_dir: str | Path, *, seeds: int = 100, seed: int = 0, learners: Sequence[str] | None = None,
+def bench_learners(out_dir: str | Path, *, seeds: int | Sequence[int] = 100, seed: int = 0,
+                   learners: Sequence[str] | None = None,
                    scenarios: Sequence[str] | None = None, figures: bool = True, arena: bool = False,
                    arena_seeds: int = 3, max_minutes: float = 90.0, on_stage: Stage | None = None,
                    on_progress: Callable[[float], None] | None = None) -> Path:
@@ -123,11 +124,12 @@ def bench_learners(out_dir: str | Path, *, seeds: int = 100, seed: int = 0, lear
         check_scenarios,
         run_arena_bench,
         run_learner_bench,
+        seed_list,
     )
     from driftlab.reports.learner_bench import render_learner_report
 
     stage = on_stage or (lambda _: None)
-    seeds, seed = check_int("seeds", seeds, 2), check_int("seed", seed, 0)
+    seeds, seed = seed_list(seeds), check_int("seed", seed, 0)
     arena_seeds = check_int("arena_seeds", arena_seeds, 1)
     learners, scenarios = check_learners(learners), check_scenarios(scenarios)
     with staged_directory(out_dir) as folder:

@@ -123,7 +123,7 @@ class Trajectory:
             last target.
         m1_px, m2_px: (2,) the measurement points; both must be among the targets.
 
-    Build one with :meth:`from_control_points`, :meth:`from_csv` or
+    Build one with :meth:`from_control_points`, :meth:`from_targets`, :meth:`from_csv` or
     :func:`default_trajectory`.  Arrays are stored as read-only float copies.
     """
 
@@ -204,6 +204,22 @@ class Trajectory:
         return cls(control, points, points[~interior], m1, m2)
 
     @classmethod
+    def from_targets(
+        cls,
+        targets_px: npt.ArrayLike,
+        m1_px: npt.ArrayLike = M1_PX,
+        m2_px: npt.ArrayLike = M2_PX,
+    ) -> Trajectory:
+        """A waypoint loop: the robot drives straight from target to target of ``targets_px``
+        (K, 2), in order, and from the last back to the first.
+
+        There is no spline: the targets are also the trajectory's control points and samples.
+        m1 and m2 must be among the targets.
+        """
+        targets = _as_points(targets_px, "targets_px", 2)
+        return cls(targets, targets, targets, m1_px, m2_px)
+
+    @classmethod
     def from_csv(
         cls,
         path: str | PathLike[str],
@@ -241,7 +257,7 @@ class Trajectory:
         if len(rows) < 2:
             raise DriftlabError(f"{path}: {len(rows)} target row(s): expected at least 2")
         try:
-            return cls(rows, rows, rows, m1_px, m2_px)
+            return cls.from_targets(rows, m1_px, m2_px)
         except DriftlabError as error:
             raise DriftlabError(f"{path}: {error}") from error
 

@@ -171,12 +171,27 @@ def _seed_generator(seed: int, scenario: int, k: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, scenario, k]))
 
 
-def draw_scenarios(names: Sequence[str], seeds: int, seed: int = 0) -> dict[str, Draw]:
-    """Every seed of every scenario: ``{name: Draw}`` of ``(N_STEPS, seeds, 2)`` arrays (time-major)."""
+def seed_list(seeds: int | Sequence[int]) -> tuple[int, ...]:
+    """The benchmark's seeds: a count N is seeds 0 … N−1, else the seeds given (``--seeds 0:100``
+    or ``0,3,7``, :func:`driftlab.experiments.sweep.parse_seeds`); at least 2, distinct, >= 0."""
+    if isinstance(seeds, (int, np.integer)):
+        return tuple(range(check_int("seeds", seeds, 2)))
+    chosen = tuple(sorted(check_int("seed", s, 0) for s in seeds))
+    if len(chosen) < 2:
+        raise DriftlabError(f"{len(chosen)} seed(s) given: expected at least 2 (the intervals resample them)")
+    if len(set(chosen)) < len(chosen):
+        raise DriftlabError("the seeds name a seed twice")
+    return chosen
+
+
+def draw_scenarios(names: Sequence[str], seeds: int | Sequence[int], seed: int = 0) -> dict[str, Draw]:
+    """Every seed of every scenario: ``{name: Draw}`` of ``(N_STEPS, seeds, 2)`` arrays (time-major);
+    ``seeds`` a count or the seeds themselves (:func:`seed_list`)."""
     out = {}
+    ks = range(seeds) if isinstance(seeds, (int, np.integer)) else seeds
     for name in names:
         index = list(SCENARIOS).index(name)
-        draws = [SCENARIOS[name].draw(_seed_generator(seed, index, k)) for k in range(seeds)]
+        draws = [SCENARIOS[name].draw(_seed_generator(seed, index, k)) for k in ks]
         out[name] = Draw(*(np.stack([getattr(d, f) for d in draws], axis=1)
                            for f in ("disturbance", "systematic", "command")))
     return out
@@ -288,6 +303,17 @@ class LearnerBench:
     values: dict[tuple[str, str, str, str], np.ndarray] = field(default_factory=dict)
     traces: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
     arena: ArenaBench | None = None
+    seed_list: tuple[int, ...] = ()
+
+    @property
+    def seeds_option(self) -> str:
+        """``--seeds`` as it reproduces the run: the count for seeds 0 … N−1, else a range or a list."""
+        chosen = self.seed_list or tuple(range(self.seeds))
+        if chosen == tuple(range(len(chosen))):
+            return str(len(chosen))
+        if chosen == tuple(range(chosen[0], chosen[-1] + 1)):
+            return f"{chosen[0]}:{chosen[-1] + 1}"
+        return ",".join(map(str, chosen))
 
     def tables(self) -> dict[str, Table]:
         return {"leaderboard": self.leaderboard, "verdicts": self.verdicts}
@@ -343,23 +369,25 @@ def _interval(samples: np.ndarray) -> tuple[float, float]:
     return float(low), float(high)
 
 
-def run_learner_bench(seeds: int = 100, seed: int = 0, learners: Sequence[str] | None = None,
+def run_learner_bench(seeds: int | Sequence[int] = 100, seed: int = 0, learners: Sequence[str] | None = None,
                       scenarios: Sequence[str] | None = None,
                       on_progress: Callable[[float], None] | None = None) -> LearnerBench:
     """Run every learner on every scenario for ``seeds`` seeds (module docstring).
 
     Args:
-        seeds: seeds per scenario (the bootstrap resamples them); at least 2.
+        seeds: seeds per scenario (the bootstrap resamples them), a count N (seeds 0 … N−1) or the
+            seeds themselves (:func:`seed_list`); at least 2.
         seed: the root of every random draw.
         learners: registered names (default: all).
         scenarios: scenario names (default: all of :data:`SCENARIOS`).
         on_progress: called with the fraction done after each learner.
     """
-    seeds = check_int("seeds", seeds, 2)
+    chosen_seeds = seed_list(seeds)
+    seeds = len(chosen_seeds)
     seed = check_int("seed", seed, 0)
     names = check_learners(learners)
     chosen = check_scenarios(scenarios)
-    draws = draw_scenarios(chosen, seeds, seed)
+    draws = draw_scenarios(chosen, chosen_seeds, seed)
     # One batch for every scenario and seed: (T, scenarios, seeds, 2).
     errors = np.negative(np.stack([draws[s].disturbance for s in chosen], axis=1))
     command = np.stack([draws[s].command for s in chosen], axis=1)
@@ -391,7 +419,7 @@ def run_learner_bench(seeds: int = 100, seed: int = 0, learners: Sequence[str] |
                     leaderboard.add(scenario=s, loop=loop, learner=name, metric=metric, mean=mean,
                                     ci_low=low, ci_high=high)
     verdicts = _verdicts(values, chosen, names, resample)
-    return LearnerBench(seeds, seed, names, chosen, leaderboard, verdicts, values, traces)
+    return LearnerBench(seeds, seed, names, chosen, leaderboard, verdicts, values, traces, seed_list=chosen_seeds)
 
 
 def _verdicts(values: dict[tuple[str, str, str, str], np.ndarray], scenarios: list[str], names: list[str],

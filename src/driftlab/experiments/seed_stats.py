@@ -10,10 +10,11 @@ A value that is NaN for a seed (``mu_d`` of a run without a pass) leaves that se
 statistic: ``seeds`` counts the seeds that have it.  With one seed there is no interval (NaN).
 
 **Table 6.10's conclusions** (thesis §6.3–6.5) are decided per seed on the arena table with
-the report's rule (docs/arena.md; :mod:`driftlab.reports.arena_report`): the winner of a
-robot/setting pair has the lowest MAE (to 0.1 px), ties broken by the lowest σ_d, among its
-runs with at least :data:`MIN_PASSES` passes; a pair whose Default run, or all of whose learner
-runs, have fewer is undecided.
+the report's rule (docs/arena.md; :mod:`driftlab.experiments.winners`, shared with
+:mod:`driftlab.reports.arena_report`): the winner of a robot/setting pair has the lowest MAE
+(to 0.1 px), ties broken by the lowest σ_d, among its runs with at least
+:data:`~driftlab.experiments.winners.MIN_PASSES` passes; a pair whose Default run, or all of whose
+learner runs, have fewer is undecided.
 """
 
 from __future__ import annotations
@@ -23,14 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from driftlab.experiments.winners import pair_winner, valid_run
 from driftlab.tables import Table
 
 #: Bootstrap resamples, and the seed of their draw.
 RESAMPLES = 2000
 BOOTSTRAP_SEED = 20_260_901
 CONFIDENCE = 0.95
-#: As the arena report: a run needs this many passes to be compared.
-MIN_PASSES = 10
 THESIS_LEARNERS = ("atc", "aia", "iam")
 STAT_COLUMNS = ["statistic", "seeds", "mean", "sd", "ci_low", "ci_high"]
 
@@ -135,15 +135,6 @@ def aggregate(name: str, results: Mapping[int, Mapping[str, Any]]) -> Table:
 
 
 # ------------------------------------------------------------------- Table 6.10 per seed
-def _valid(row: Mapping[str, Any]) -> bool:
-    sigma = row["sigma_d"]
-    return row["samples"] >= MIN_PASSES and sigma is not None and np.isfinite(sigma)
-
-
-def _score(row: Mapping[str, Any]) -> tuple[float, float]:
-    return (round(row["mae"], 1), row["sigma_d"]) if _valid(row) else (np.inf, np.inf)
-
-
 def arena_winners(result: Mapping[str, Any]) -> Table:
     """One seed's Table 6.10: per robot/setting pair and feed, the ``winner`` (a learner name
     or ``undecided``) and whether the pair ``improved`` on Default (a learner won)."""
@@ -159,10 +150,9 @@ def arena_winners(result: Mapping[str, Any]) -> Table:
             if ("default", "raw") not in runs or not all((name, feed) in runs for name in THESIS_LEARNERS):
                 continue
             by = {"default": runs[("default", "raw")], **{name: runs[(name, feed)] for name in THESIS_LEARNERS}}
-            decided = _valid(by["default"]) and any(_valid(by[name]) for name in THESIS_LEARNERS)
-            winner = min(by, key=lambda name: _score(by[name])) if decided else "undecided"
+            winner = pair_winner(by)
             table.add(robot=pair[0], floor=pair[1], periodic=pair[2], u=pair[3], r=pair[4], feed=feed,
-                      winner=winner, improved=decided and winner != "default")
+                      winner=winner or "undecided", improved=winner is not None and winner != "default")
     return table
 
 
@@ -191,7 +181,7 @@ def arena_seed_summary(result: Mapping[str, Any], feed: str = "raw") -> dict[str
     fixed = [row for row in decided if not row["periodic"]]
     arena = result["tables"]["arena"]
     runs = [dict(zip(arena["columns"], r)) for r in arena["rows"]]
-    runs = [r for r in runs if (r["feed"] == feed or r["learner"] == "default") and _valid(r)]
+    runs = [r for r in runs if (r["feed"] == feed or r["learner"] == "default") and valid_run(r)]
 
     def share_zero(radius: float) -> float:
         at = [r["mae"] == 0 for r in runs if r["r"] == radius]

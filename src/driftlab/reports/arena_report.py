@@ -7,14 +7,12 @@ import numpy as np
 from driftlab.arena.passes import straight_pass_px
 from driftlab.experiments.arena import LEARNERS, SETTINGS, ArenaSetting, ArenaStudy, pairs
 from driftlab.experiments.fit_sim import Cell, load_cells_csv, thesis_cells_path
+from driftlab.experiments.winners import MIN_PASSES, pair_winner, valid_run
 from driftlab.reports.formatting import number, pair
 from driftlab.robot.straight_drive import TABLE_4_3
 
 #: Thesis §6.5 / Table 6.10: robot/setting pairs that improved on Default.
 THESIS_IMPROVED = (16, 24)
-#: A run with fewer kept passes than this is flagged and cannot decide a pair: its robot spent
-#: the run circling a target instead of driving the straight (its passes per hour show it).
-MIN_PASSES = 10
 #: A pass longer than this many times |m2 − m1| is counted as circling.
 LONG_PASS_FACTOR = 2.0
 #: The acceptance bands of issue 10 against the thesis's Tables 6.3, 6.4 and 6.7 (medians over a
@@ -91,8 +89,9 @@ def _table_paragraph(name: str, setting: ArenaSetting, robots: list[str], rows: 
                  f"{mae(sim_mae, LEARNERS[1:]):.0f} px here, {mae(ref_mae, ('default',)):.0f} against "
                  f"{mae(ref_mae, LEARNERS[1:]):.0f} px in the thesis"
                  + (" (the thesis's learners did worse than Default without periodic calibration; driftlab's, fed the "
-                    "raw error and sampling only on the straight, correct the drifting heading reference instead)."
-                    if not setting.periodic else "."))
+                    "raw error and sampling only on the straight, correct the drifting heading reference instead"
+                    + (", and at r = 20 circle about as much as Default" if setting.radius_px <= 20 else "")
+                    + ": docs/decisions.md, decision 22)." if not setting.periodic else "."))
     else:
         text += (" Our copy of the thesis does not give this table's values, so this setting is a prediction of the "
                  "fleet fitted to Tables 6.3, 6.4 and 6.7; the thesis's findings for it are qualitative: "
@@ -121,30 +120,17 @@ def _rows(study: ArenaStudy) -> dict[tuple, dict]:
     return rows
 
 
-def valid_run(row: dict) -> bool:
-    """Whether a run has enough passes (:data:`MIN_PASSES`) to be compared."""
-    return row["samples"] >= MIN_PASSES and not np.isnan(row["sigma_d"])
-
-
-def score(row: dict) -> tuple[float, float]:
-    """The order that decides a winner: lowest MAE (0.1 px), then lowest σ_d; runs with fewer
-    than :data:`MIN_PASSES` passes cannot win."""
-    if not valid_run(row):
-        return (np.inf, np.inf)
-    return (round(row["mae"], 1), row["sigma_d"])
-
-
 def winners(study: ArenaStudy, feed: str = "raw") -> list[tuple[str, ArenaSetting, str | None, dict]]:
     """(robot, setting, winning learner, {learner: row}) for every pair of the grid.
 
     The winner is None (the pair is undecided) when Default's run or every learner's run has
-    fewer than :data:`MIN_PASSES` passes: "improved on Default" needs both to be measured."""
+    fewer than ``MIN_PASSES`` passes: "improved on Default" needs both to be measured
+    (:func:`driftlab.experiments.winners.pair_winner`)."""
     rows = _rows(study)
     out = []
     for robot, setting in pairs(study.grid):
         by = {name: rows[setting.run(robot, name, "raw" if name == "default" else feed).key()] for name in LEARNERS}
-        decided = valid_run(by["default"]) and any(valid_run(by[name]) for name in LEARNERS[1:])
-        out.append((robot, setting, min(by, key=lambda name: score(by[name])) if decided else None, by))
+        out.append((robot, setting, pair_winner(by), by))
     return out
 
 
@@ -218,11 +204,17 @@ def render_arena_report(study: ArenaStudy, figures: dict[str, str] | None) -> st
             "the σ columns are what a fit can match; the μ columns agree with the thesis only to within that."]
     if total:
         reps = next(iter(intervals.values())).repetitions
+        centred_x = sum(int(iv.low[0] + iv.high[0] > 0) for iv in intervals.values())
+        centred_y = sum(int(iv.low[1] + iv.high[1] > 0) for iv in intervals.values())
         out += ["", f"**In expectation** ({reps} repetitions of the whole experiment): {inside} of {total} published "
                 f"means lie inside the simulated 95 % interval (the issue's bar: 16 of 18), and {close} of {total} "
-                f"expected σ lie within ±{SIGMA_TOLERANCE:.0%} of the published σ (✗ marks the others). The fleet's "
-                "directional drift (a heading-reference drift rate of one sign per robot, varying from session to "
-                "session) is what gives the published means their consistent sign (decision 6)."]
+                f"expected σ lie within ±{SIGMA_TOLERANCE:.0%} of the published σ (✗ marks the others). "
+                f"{centred_x} of {len(intervals)} intervals of the longitudinal mean and {centred_y} of the lateral "
+                "one "
+                "are centred above 0, the side of the published means (x > 0 and y > 0 in 16 of 18, decision 6): the "
+                "battery's speed sag makes the later runs fall short of the first; the heading-reference drift's "
+                "session-to-session spread (shared with the arena fit) makes the intervals wide, and the robots' own "
+                "drift rates, fitted with it, are too small to set the lateral sign (docs/decisions.md, decision 22)."]
     out += ["",
             fig("motion_analysis", "Straight-drive errors (Fig. 4.1b)"),
             fig("speed_law", "The speed law (Fig. 6.2)"), fig("trajectory", "The trajectory (Fig. 6.3)")]
@@ -319,8 +311,10 @@ def render_arena_report(study: ArenaStudy, figures: dict[str, str] | None) -> st
             fig("calibration_drift", "Calibration drift (Fig. 6.6)"),
             "## What differs from the thesis, and why", "",
             "- **Simulated robots.** The fleet's dynamics (command latency, heading controller, heading-reference "
-            "drift, the carpet's heading noise) are fitted with `driftlab fit-sim` to Tables 6.3, 6.4 and 6.7 only; "
-            "PGW's and YRB's straight-drive statistics to Table 4.3 (`driftlab fit-robot`). The other settings are "
+            "drift, the carpet's heading noise and the speed below which it saturates, which sets how good a "
+            "calibration roll is) are fitted with `driftlab fit-sim` to Tables 6.3, 6.4 and 6.7 only; "
+            "PGW's and YRB's straight-drive statistics and battery sag to Table 4.3 (`driftlab fit-robot`). The other "
+            "settings are "
             "predictions. GGY, GWP, OBO and OOP, which none of those tables measures, keep their chosen mismatch and "
             "battery (OOP's defective) and share the fitted latency and floor.",
             "- **Table 6.2's assignment** of robots to settings follows the columns of Tables 6.3–6.9 (24 pairs, "

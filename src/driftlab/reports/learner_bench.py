@@ -49,7 +49,7 @@ def render_learner_report(bench: LearnerBench, figures: dict[str, str] | None) -
     """``report.md``: the verdict per scenario, then a ranking per scenario and loop with 95 % CIs."""
     fig = (lambda key, alt: f"\n![{alt}](figures/{figures[key]})\n" if key in figures else "") if figures \
         else (lambda *_: "")
-    command = f"driftlab bench learners --seeds {bench.seeds} --seed {bench.seed}"
+    command = f"driftlab bench learners --seeds {bench.seeds_option} --seed {bench.seed}"
     if bench.learners != [n for n in LEARNERS if n not in NOT_BENCHED]:
         command += " --learners " + ",".join(bench.learners)
     if bench.scenarios != list(SCENARIOS):
