@@ -245,7 +245,7 @@ def _recovery(signed: np.ndarray, systematic: np.ndarray, scenario: Scenario, we
     counts = []
     for start, stop in scenario.segments()[1:]:
         size = np.linalg.norm(systematic[start, 0] - systematic[start - 1, 0])
-        bias = np.einsum("rs,lsk->lrk", weights, signed[start:stop])
+        bias = np.matmul(weights, signed[start:stop])  # (R, S) @ (L, S, K) -> (L, R, K), by BLAS
         counts.append(recovery_samples(bias, size))
     return np.mean(counts, axis=0)
 

@@ -105,14 +105,20 @@ class BOCPD(ArrayLearner):
               state: dict[str, np.ndarray]) -> None:
         work = self._work
         e = work("e", (2,) + count.shape)
-        e[...] = np.moveaxis(errors, -1, 0)  # (2,) + batch
+        if use_fused(count.size) and errors.flags.c_contiguous:
+            import driftlab.learners.bocpd_kernel as bocpd_kernel
+
+            bocpd_kernel.split_axes(errors.reshape(-1, 2), e.reshape(2, -1))  # e is a fresh C-ordered work array
+        else:
+            e[...] = np.moveaxis(errors, -1, 0)  # (2,) + batch
+        low = count.min() if count.size else -1  # -1: no streams
         if self.noise_sd is None:
             r = update_noise_scale(e, count, state["last"], state["dvar"], self.memory, out=work("r", e.shape))
-            if count.size and count.min() == 0:
+            if low == 0:
                 r = np.where(count == 0, 1.0, r)  # one run only: its weight does not need r
         else:
             r = np.full(e.shape, self.noise_sd**2)
-        if count.size and count.min() > 0 and correction.flags.c_contiguous and use_fused(count.size) \
+        if low > 0 and correction.flags.c_contiguous and use_fused(count.size) \
                 and self._fused_step(e, r, correction, state):
             return
         inv_r = np.divide(1.0, r, out=r)

@@ -113,3 +113,11 @@ def prune(w, n, m, estimate, hazard, kappa, index, value):  # pragma: no cover -
         n[low, i] = kappa
         m[low, 0, i] = estimate[0, i]
         m[low, 1, i] = estimate[1, i]
+
+
+@numba.njit(**JIT_OPTIONS)
+def split_axes(errors, e):  # pragma: no cover - compiled
+    """``e[a, i] = errors[i, a]``: the ``(N, 2)`` errors axis-first, ``(2, N)`` (NumPy's strided copy is slower)."""
+    for i in range(errors.shape[0]):
+        e[0, i] = errors[i, 0]
+        e[1, i] = errors[i, 1]

@@ -42,7 +42,7 @@ def atan2(y, x):  # pragma: no cover - compiled
     a = (math.pi / 4 + (r + 0.5 * _MOREBITS)) if big else r  # atan(t), t ≤ 1
     a = (math.pi / 2 + _MOREBITS - a) if ay > ax else a  # atan(ay/ax) for ay > ax: π/2 − atan(ax/ay)
     a = (math.pi - a) if x < 0.0 else a
-    return -a if y < 0.0 or (y == 0.0 and math.copysign(1.0, y) < 0.0) else a
+    return math.copysign(a, y)  # a ≥ 0: −a below the x axis, and for y = −0 (as atan2)
 
 
 @numba.njit(**JIT_OPTIONS)
@@ -120,24 +120,19 @@ def learn_drift(errors, command, length, forgetting, clip, rate_unit, gain, angl
         b1[i] = b1[i] - h * b0[i]
         a11[i] = a11[i] + (h * h * a00[i] - 2.0 * h * a01[i])
         a01[i] = a01[i] - h * a00[i]
-    # 2. the sample against the prediction: its angle off it, its weight, |y|
-    for i in range(streams):
-        cx = length if default else command[i, 0]
-        cy = 0.0 if default else command[i, 1]
-        ox, oy = cx - errors[i, 0], cy - errors[i, 1]
-        c2 = cx * cx + cy * cy
+    # 2. the sample against the prediction: its angle off it, its weight, |y| (a loop per kind of command,
+    #    so that the default's |c|² and 1/|c|² are the loop's constants)
+    if default:
+        c2 = length * length
         inv_c2 = 1.0 / (c2 if c2 > 0.0 else 1.0)
-        yx, yy = (ox * cx + oy * cy) * inv_c2, (oy * cx - ox * cy) * inv_c2
-        inv_k = g0[i] / g1[i] if g0[i] > 0.0 and g1[i] > 0.0 else 1.0
-        rx = (yx * cos_h[i] + yy * sin_h[i]) * inv_k
-        ry = (yy * cos_h[i] - yx * sin_h[i]) * inv_k
-        size = math.sqrt((rx - 1.0) * (rx - 1.0) + ry * ry)
-        weight = c2 * inv_l2 * min(1.0, clip / max(size, 1e-300))
-        observed = theta[i] + atan2(ry, rx)
-        g0[i] = g0[i] * forgetting + weight
-        g1[i] = g1[i] * forgetting + weight * math.sqrt(yx * yx + yy * yy)
-        a00[i] = a00[i] * forgetting + weight
-        b0[i] = b0[i] * forgetting + weight * observed
+        for i in range(streams):
+            _observe(i, length, 0.0, c2, inv_c2, errors, forgetting, clip, inv_l2, gain, angle, heading)
+    else:
+        for i in range(streams):
+            cx, cy = command[i, 0], command[i, 1]
+            c2 = cx * cx + cy * cy
+            inv_c2 = 1.0 / (c2 if c2 > 0.0 else 1.0)
+            _observe(i, cx, cy, c2, inv_c2, errors, forgetting, clip, inv_l2, gain, angle, heading)
     for i in range(streams):
         a01[i] = a01[i] * forgetting
         a11[i] = a11[i] * forgetting
@@ -156,5 +151,25 @@ def learn_drift(errors, command, length, forgetting, clip, rate_unit, gain, angl
         theta[i] = theta_next
         cos_h[i] = cos_n * inv_norm
         sin_h[i] = sin_n * inv_norm
-        correction[i, 0] = theta_next
+    for i in range(streams):  # the interleaved (N, 2) stores in a loop of their own: the one above vectorises
+        correction[i, 0] = theta[i]
         correction[i, 1] = (g1[i] / g0[i] if g0[i] > 0.0 else 1.0) - 1.0
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def _observe(i, cx, cy, c2, inv_c2, errors, forgetting, clip, inv_l2, gain, angle, heading):  # pragma: no cover
+    """Phase 2 of :func:`learn_drift` for stream ``i``, commanded ``c = (cx, cy)``."""
+    g0, g1, a00, b0 = gain[0], gain[1], angle[0], angle[3]
+    theta, cos_h, sin_h = heading[0], heading[1], heading[2]
+    ox, oy = cx - errors[i, 0], cy - errors[i, 1]
+    yx, yy = (ox * cx + oy * cy) * inv_c2, (oy * cx - ox * cy) * inv_c2
+    inv_k = g0[i] / g1[i] if g0[i] > 0.0 and g1[i] > 0.0 else 1.0
+    rx = (yx * cos_h[i] + yy * sin_h[i]) * inv_k
+    ry = (yy * cos_h[i] - yx * sin_h[i]) * inv_k
+    size = math.sqrt((rx - 1.0) * (rx - 1.0) + ry * ry)
+    weight = c2 * inv_l2 * min(1.0, clip / max(size, 1e-300))
+    observed = theta[i] + atan2(ry, rx)
+    g0[i] = g0[i] * forgetting + weight
+    g1[i] = g1[i] * forgetting + weight * math.sqrt(yx * yx + yy * yy)
+    a00[i] = a00[i] * forgetting + weight
+    b0[i] = b0[i] * forgetting + weight * observed
