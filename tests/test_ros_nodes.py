@@ -385,7 +385,8 @@ def test_sim_sphero_honours_the_driver_contract_and_rejects_bad_commands(master,
     ros = _ros()
     probe = Probe({"/sim_sphero/pose": "geometry_msgs/PointStamped", "/rosout": "rosgraph_msgs/Log"})
     camera = {"noise_std_px": 0.0, "drop_probability": 0.0, "reflection_probability": 0.0}
-    graph = ros.RosGraph(["GPR"], nodes=["sim_sphero"], time_scale=TIME_SCALE, master_uri=master.uri,
+    # the ideal floor: this is the driver contract, not the carpet, whose heading noise would bend the line
+    graph = ros.RosGraph(["GPR"], "ideal", nodes=["sim_sphero"], time_scale=TIME_SCALE, master_uri=master.uri,
                          sim={"camera": camera, "start_px": [[800.0, 600.0]], "heading_deg": [0.0]}).start()
 
     def moved_since(t0: float) -> np.ndarray:
