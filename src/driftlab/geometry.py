@@ -18,9 +18,14 @@ def norm(v: np.ndarray) -> np.ndarray:
 
 def unit(v: np.ndarray) -> np.ndarray:
     """``v / |v|``; zero vectors give (1, 0) so that a direction is always defined."""
-    length = norm(v)[..., None]
-    safe = np.where(length > 0, length, 1.0)
-    return np.where(length > 0, v / safe, np.array([1.0, 0.0]))
+    return _divide(v, norm(v))
+
+
+def _divide(v: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """``v / size``, (1, 0) where ``size`` is not positive (zero or NaN vectors)."""
+    size = size[..., None]
+    safe = np.where(size > 0, size, 1.0)
+    return np.where(size > 0, v / safe, np.array([1.0, 0.0]))
 
 
 def length(v: np.ndarray) -> np.ndarray:
@@ -33,9 +38,7 @@ def length(v: np.ndarray) -> np.ndarray:
 
 def direction(v: np.ndarray) -> np.ndarray:
     """:func:`unit` with :func:`length`: ``v / |v|``, zero (or NaN) vectors give (1, 0)."""
-    size = length(v)[..., None]
-    safe = np.where(size > 0, size, 1.0)
-    return np.where(size > 0, v / safe, np.array([1.0, 0.0]))
+    return _divide(v, length(v))
 
 
 def perp(a: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ import numpy.typing as npt
 
 from driftlab.errors import DriftlabError
 from driftlab.kernel import fused
-from driftlab.noise.counter import is_counter_streams
+from driftlab.noise.counter import is_counter_streams, site
 from driftlab.sphero import ARENA_PX_PER_CM
 from driftlab.validate import check_int, check_number
 
@@ -147,18 +147,15 @@ class CameraModel:
         true_px = self.cm_to_px(true_cm)
         shape = true_px.shape[:-1]
 
-        def site(name: str) -> dict[str, str]:
-            return {"site": name} if counter else {}
-
-        dropped = rng.random(shape, **site("camera.drop")) < self.drop_probability
-        reflected = rng.random(shape, **site("camera.reflect")) < self.reflection_probability
-        noise_px = rng.normal(0.0, self.noise_std_px, true_px.shape, **site("camera.noise"))
+        dropped = rng.random(shape, **site(rng, "camera.drop")) < self.drop_probability
+        reflected = rng.random(shape, **site(rng, "camera.reflect")) < self.reflection_probability
+        noise_px = rng.normal(0.0, self.noise_std_px, true_px.shape, **site(rng, "camera.noise"))
         if self.reflection_spots_px is None:
             reflection_px = rng.uniform((0.0, 0.0), (self.width_px, self.height_px), true_px.shape,
-                                        **site("camera.reflection_xy"))
+                                        **site(rng, "camera.reflection_xy"))
         else:
             spots = np.asarray(self.reflection_spots_px)
-            reflection_px = spots[rng.integers(len(spots), size=shape, **site("camera.spot"))]
+            reflection_px = spots[rng.integers(len(spots), size=shape, **site(rng, "camera.spot"))]
 
         valid = self._in_image(true_px) & ~dropped
         detected_px = np.where(reflected[..., None], reflection_px, true_px) + noise_px

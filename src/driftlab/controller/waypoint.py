@@ -154,18 +154,6 @@ class ControllerParams:
         check_choice("correction_frame", self.correction_frame, FRAMES)
 
 
-def _waypoint_kernel():
-    """The fused kernel's module, imported on first use (it imports numba)."""
-    global _KERNEL
-    if _KERNEL is None:
-        import driftlab.controller.waypoint_kernel as waypoint_kernel
-        _KERNEL = waypoint_kernel
-    return _KERNEL
-
-
-_KERNEL = None
-
-
 @dataclass(frozen=True)
 class ControlStep:
     """What :meth:`Controller.update` decided for each of N robots at one frame.
@@ -299,7 +287,8 @@ class Controller:
         """:meth:`update` with the fused kernel (:mod:`driftlab.controller.waypoint_kernel`): the
         phases up to the targets in one loop, the learner fed as in :meth:`_sample`, the
         commands in a second loop."""
-        waypoint_kernel = _waypoint_kernel()
+        import driftlab.controller.waypoint_kernel as waypoint_kernel
+
         pos = np.ascontiguousarray(positions_px, dtype=float)
         if pos.shape != (self.n, 2):
             raise DriftlabError(f"positions_px must have shape ({self.n}, 2), got {pos.shape}")

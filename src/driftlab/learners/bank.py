@@ -13,7 +13,10 @@ import numpy as np
 
 from driftlab.errors import DriftlabError
 from driftlab.kernel import fused
+from driftlab.learners.atc import ATC
 from driftlab.learners.base import Learner
+from driftlab.learners.default import Default
+from driftlab.learners.incremental import AIA, IAM, IncrementalAverage
 
 
 class LearnerBank:
@@ -32,8 +35,7 @@ class LearnerBank:
         self._members = [np.flatnonzero(self.group == g) for g in range(len(self.learners))]
         # One learner serving every robot in order: its arrays are the bank's, no gathering.
         self._whole = len(self.learners) == 1
-        self._fused_kinds = [_FUSED_KINDS.get(type(learner).__name__) if type(learner).__module__ in _FUSED_MODULES
-                             else None for learner in self.learners]
+        self._fused_kinds = [_FUSED_KINDS.get(type(learner)) for learner in self.learners]
 
     @property
     def members(self) -> list[np.ndarray]:
@@ -118,23 +120,16 @@ class LearnerBank:
 
 
 #: The learners :meth:`LearnerBank.learn` updates with :mod:`driftlab.learners.bank_kernel` when
-#: the kernels are fused: exactly these classes (not subclasses), by module and name.
-_FUSED_MODULES = ("driftlab.learners.default", "driftlab.learners.incremental", "driftlab.learners.atc")
-_FUSED_KINDS = {"Default": "default", "AIA": "incremental", "IAM": "incremental", "IncrementalAverage": "incremental",
-                "ATC": "atc"}
-
-
-_KERNEL = None
+#: the kernels are fused: exactly these classes (a subclass may change the update).
+_FUSED_KINDS = {Default: "default", IncrementalAverage: "incremental", AIA: "incremental", IAM: "incremental",
+                ATC: "atc"}
 
 
 def _learn_fused(kind: str, learner: Learner, members: np.ndarray, errors: np.ndarray, mask: np.ndarray) -> None:
     """One group's update with the fused kernel, on the learner's own state (it has state for
     its members); the same as ``learner.update(errors[members], mask=mask[members])``."""
-    global _KERNEL
-    if _KERNEL is None:
-        import driftlab.learners.bank_kernel as bank_kernel
-        _KERNEL = bank_kernel
-    bank_kernel = _KERNEL
+    import driftlab.learners.bank_kernel as bank_kernel
+
     errors = np.ascontiguousarray(errors)
     if kind == "default":
         bank_kernel.count_only(learner._count, members, mask)

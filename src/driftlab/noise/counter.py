@@ -241,3 +241,9 @@ def is_counter_streams(rng: object) -> bool:
     """Whether ``rng`` hands out stream keys (``site_keys(name)`` and ``frame``), as
     :class:`~driftlab.experiments.run_streams.RunStreams` does, for the fused kernels."""
     return callable(getattr(rng, "site_keys", None))
+
+
+def site(rng: object, name: str) -> dict[str, str]:
+    """The keyword arguments that name a draw's site ``name`` on counter-based streams, and
+    nothing on a plain ``numpy.random.Generator``: ``rng.standard_normal(n, **site(rng, "robot.slip"))``."""
+    return {"site": name} if is_counter_streams(rng) else {}

@@ -62,7 +62,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from driftlab.errors import DriftlabError
 from driftlab.kernel import fused
-from driftlab.noise.counter import is_counter_streams
+from driftlab.noise.counter import is_counter_streams, site
 from driftlab.robot.params import HEADING_NOISE_SPEED_CM_S, RobotParams, Surface, stack
 from driftlab.robot.trig import cos_sin
 from driftlab.sphero import CM_S_PER_SPEED_UNIT, SPEED_MAX, SPEED_MIN
@@ -91,26 +91,22 @@ def wrap_deg(angle_deg: ArrayLike) -> NDArray[np.float64]:
     return (np.asarray(angle_deg, dtype=float) + 180.0) % 360.0 - 180.0
 
 
-def _normals(rng: np.random.Generator, size: int | tuple[int, ...], site: str) -> NDArray[np.float64]:
-    """Standard normals from ``rng``, named ``site`` if it is a set of counter-based streams."""
-    return rng.standard_normal(size, site=site) if is_counter_streams(rng) else rng.standard_normal(size)
-
-
 def rcs_drift_rad(
     rate_deg_min: ArrayLike, random_walk_deg_sqrt_min: ArrayLike, dt_s: ArrayLike, rng: np.random.Generator,
-    site: str = "robot.rcs_walk",
+    site_name: str = "robot.rcs_walk",
 ) -> NDArray[np.float64]:
     """Change of the RCS-to-arena offset over ``dt_s`` seconds, radians (thesis §1, §6.3.2).
 
     ``Δoffset = radians(rate·dt/60 + walk·√(dt/60)·Z)`` with ``Z ~ N(0, 1)``: a deterministic
     drift (deg/min) plus a random walk (deg/√min); positive is clockwise on the screen.  The
     arguments broadcast against each other; one standard normal is drawn per element (from the
-    draw site ``site`` of counter-based streams).
+    draw site ``site_name`` of counter-based streams).
     """
     arrays = (np.asarray(a, dtype=float) for a in (rate_deg_min, random_walk_deg_sqrt_min, dt_s))
     rate, walk, dt = np.broadcast_arrays(*arrays)
     minutes = dt / 60.0
-    return np.radians(rate * minutes + walk * np.sqrt(minutes) * _normals(rng, rate.shape, site))
+    z = rng.standard_normal(rate.shape, **site(rng, site_name))
+    return np.radians(rate * minutes + walk * np.sqrt(minutes) * z)
 
 
 class SpheroModel:
@@ -162,13 +158,13 @@ class SpheroModel:
         self._gripping = np.zeros(n, dtype=bool)
         self._grip_left_s = np.zeros(n)
         self._pending_kick_rad = np.zeros(n)
-        self._slip_state = _normals(rng, n, "robot.slip_init")
+        self._slip_state = rng.standard_normal(n, **site(rng, "robot.slip_init"))
         self._time_s = 0.0
         self._wobbly = bool(self._floor["heading_noise_deg_sqrt_s"].any())
         spread = self._robot["rcs_drift_sd_deg_min"]
         self._drift_rate = self._robot["rcs_drift_deg_min"].copy()
         if spread.any():
-            self._drift_rate += spread * _normals(rng, n, "robot.drift_rate")
+            self._drift_rate += spread * rng.standard_normal(n, **site(rng, "robot.drift_rate"))
         # Commands in flight (latency): slots oldest → newest, the time each was given.
         self._latency = self._robot["command_latency_s"]
         self._delayed = bool(self._latency.any())
@@ -345,8 +341,9 @@ class SpheroModel:
         #    robot starts, so the kick does not depend on the step in which the shell grips
         start = self._alive & (self._v == 0) & (v_target > 0) & ~self._gripping
         if start.any():
-            delay_s = f["grip_delay_s"] * self._exponentials(n, "robot.grip_delay")
-            kick_rad = np.radians(f["start_kick_deg"]) * _normals(self._rng, n, "robot.start_kick")
+            delay_s = f["grip_delay_s"] * self._rng.standard_exponential(n, **site(self._rng, "robot.grip_delay"))
+            kick_rad = np.radians(f["start_kick_deg"]) * self._rng.standard_normal(
+                n, **site(self._rng, "robot.start_kick"))
             self._grip_left_s = np.where(start, delay_s, self._grip_left_s)
             self._pending_kick_rad = np.where(start, kick_rad, self._pending_kick_rad)
         self._grip_left_s -= dt_s
@@ -361,7 +358,8 @@ class SpheroModel:
         v_old = self._v
         self._v = np.where(self._alive, v_old + np.clip(v_target - v_old, -a * rolling_s, fade * a * rolling_s), 0.0)
         rho = np.exp(-dt_s / f["slip_correlation_s"])
-        self._slip_state = rho * self._slip_state + np.sqrt(1.0 - rho**2) * _normals(self._rng, n, "robot.slip")
+        innovation = self._rng.standard_normal(n, **site(self._rng, "robot.slip"))
+        self._slip_state = rho * self._slip_state + np.sqrt(1.0 - rho**2) * innovation
         ds = np.where(self._alive, 0.5 * (v_old + self._v) * rolling_s, 0.0) * self._ground_fraction()
 
         # 5. RCS drift
@@ -376,13 +374,13 @@ class SpheroModel:
             ground = np.maximum(ds / dt_s, 1e-9)
             cap = (HEADING_NOISE_SPEED_CM_S / f["heading_noise_saturation_cm_s"]) ** 2
             scale = np.where(ds > 0, np.minimum((HEADING_NOISE_SPEED_CM_S / ground) ** 2, cap), 0.0)
-            dpsi += np.radians(f["heading_noise_deg_sqrt_s"]) * scale * np.sqrt(dt_s) * _normals(
-                self._rng, n, "robot.heading_noise")
+            dpsi += np.radians(f["heading_noise_deg_sqrt_s"]) * scale * np.sqrt(dt_s) * self._rng.standard_normal(
+                n, **site(self._rng, "robot.heading_noise"))
 
         # 7. position along the midpoint heading, plus process noise growing with √distance
         mid = self._psi + 0.5 * dpsi
-        noise = (r["position_noise_cm_sqrt_m"] * np.sqrt(ds / 100.0))[:, None] * _normals(
-            self._rng, (n, 2), "robot.position_noise")
+        noise = (r["position_noise_cm_sqrt_m"] * np.sqrt(ds / 100.0))[:, None] * self._rng.standard_normal(
+            (n, 2), **site(self._rng, "robot.position_noise"))
         self._p += ds[:, None] * np.column_stack(cos_sin(mid)) + noise  # (driftlab.robot.trig: the kernel's cos, sin)
         self._psi += dpsi
         self._time_s += dt_s
@@ -406,10 +404,6 @@ class SpheroModel:
                 self._command_speed, self._gripping, self._grip_left_s, self._pending_kick_rad, self._slip_state,
                 k["words"])
         self._time_s += dt_s
-
-    def _exponentials(self, n: int, site: str) -> NDArray[np.float64]:
-        rng = self._rng
-        return rng.standard_exponential(n, site=site) if self._counter else rng.standard_exponential(n)
 
     # -- observed and true state -----------------------------------------------------------------
 
