@@ -2,15 +2,17 @@
 
 Prints, in one run, robot-steps per second of the whole step of
 :func:`~driftlab.experiments.arena_sim.simulate_arena` (robot model, camera, controller,
-learners, pass detection, bookkeeping) at 1,000 and 10,000 robots, with the numba kernels
-(``DRIFTLAB_KERNEL=numba``) and with the NumPy reference (the baseline, same run), and their
-ratio; the setup time of 10,000 robots (after a warm-up call, so numba's compilation is
+learners, pass detection, the orbit and calibration bookkeeping) at 1,000 and 10,000 robots,
+with the numba kernels (``DRIFTLAB_KERNEL=numba``) and with the NumPy reference (the baseline,
+same run), and their ratio; the same fused step with the per-run heat map on (what ``reproduce
+arena`` draws its position figures from; a sweep, ``fit-sim`` and ``bench learners`` run
+without it) and what the map costs; the setup time of 10,000 robots (after a warm-up call, so numba's compilation is
 excluded; the compilation itself is timed in a fresh process with an empty numba cache); and
 the memory per robot (tracemalloc peak of a whole run / N: the state, the heat map, the
 per-frame temporaries and the passes found).  Targets (issue 9): >= 3 M robot-steps/s at
 10,000 robots and >= 1.6 M at 1,000 on one core; setup < 0.2 s.
 
-    python benchmarks/bench_kernel.py [--robots 1000 10000] [--seconds 60] [--grid] [--breakdown]
+    python benchmarks/bench_kernel.py [--robots 1000 10000] [--seconds 60] [--grid] [--breakdown] [--no-compile]
 
 ``--grid`` runs the ``thesis`` grid's mix of robots, floors and learners (repeated up to N)
 instead of one configuration; ``--breakdown`` also prints where the fused step's time goes.
@@ -25,6 +27,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from unittest import mock
 
 from driftlab.experiments.arena import grid_runs
 from driftlab.experiments.arena_sim import ArenaRun, simulate_arena
@@ -48,9 +51,9 @@ def scenario(n: int, grid: bool) -> list[ArenaRun]:
 clock = time.process_time
 
 
-def timed(runs: list[ArenaRun], seconds: float, **kwargs) -> tuple[float, int]:
+def timed(runs: list[ArenaRun], seconds: float, heat_map: bool = False) -> tuple[float, int]:
     t0 = clock()
-    result = simulate_arena(runs, 0, max_minutes=seconds / 60, run_seeds=range(len(runs)), **kwargs)
+    result = simulate_arena(runs, 0, max_minutes=seconds / 60, run_seeds=range(len(runs)), heat_map=heat_map)
     return clock() - t0, result.frames
 
 
@@ -59,10 +62,10 @@ def setup_s(runs: list[ArenaRun], repeat: int = 3) -> float:
     return min(timed(runs, 0.0)[0] for _ in range(repeat))
 
 
-def rate(runs: list[ArenaRun], seconds: float) -> float:
+def rate(runs: list[ArenaRun], seconds: float, heat_map: bool = False) -> float:
     """Robot-steps per second of the frames alone (the setup subtracted)."""
     setup = setup_s(runs, 1)
-    wall, frames = timed(runs, seconds)
+    wall, frames = timed(runs, seconds, heat_map)
     return len(runs) * frames / max(wall - setup, 1e-9)
 
 
@@ -89,7 +92,9 @@ def memory_per_robot(runs: list[ArenaRun], seconds: float, heat_map: bool) -> fl
 
 
 def breakdown(runs: list[ArenaRun], seconds: float) -> None:
-    """Wall time per part of the fused step (wrapping the calls simulate_arena makes)."""
+    """Time per part of the step: the frame-by-frame loop with the same kernels, each call
+    wrapped (the fused loop runs them in one kernel call per span of frames, without the Python
+    between them: what "the rest" holds here, less the setup)."""
     from driftlab.camera.model import CameraModel
     from driftlab.experiments import arena_sim
     from driftlab.robot.model import SpheroModel
@@ -114,12 +119,14 @@ def breakdown(runs: list[ArenaRun], seconds: float) -> None:
              (arena_sim, "_tally_fused", "bookkeeping (heat, orbits, calibrations)")]
     originals = [wrap(owner, name, label) for owner, name, label in parts]
     try:
-        wall, frames = timed(runs, seconds)
+        with mock.patch.object(arena_sim._FusedLoop, "of", classmethod(lambda cls, *args: None)):
+            wall, frames = timed(runs, seconds)
     finally:
         for (owner, name, _), original in zip(parts, originals):
             setattr(owner, name, original)
     steps = len(runs) * frames
-    print(f"  where the fused step's time goes at {len(runs):,} robots ({frames} frames, {wall:.2f} s in all):")
+    print(f"  where the step's time goes at {len(runs):,} robots, frame by frame ({frames} frames, {wall:.2f} s "
+          f"in all: {steps / wall / 1e6:.2f} M robot-steps/s):")
     for label, s in spent.items():
         print(f"    {label:45s} {s / steps * 1e9:7.1f} ns per robot-step")
     rest = wall - sum(spent.values())
@@ -146,14 +153,17 @@ def main() -> None:
         timed(scenario(20, True), 5.0)  # warm-up: load the compiled kernels
     for n in args.robots:
         runs = scenario(n, args.grid)
-        with use_kernel("numba"):
-            fused = rate(runs, args.seconds)
         with use_kernel("numpy"):
             reference = rate(runs, args.seconds)
+        with use_kernel("numba"):
+            fused = rate(runs, args.seconds)
+            heat = rate(runs, args.seconds, heat_map=True)
         target = TARGET_10K if n >= 10000 else TARGET_1K
         print(f"  {n:6,d} robots: fused {fused / 1e6:6.2f} M robot-steps/s ({1e9 / fused:6.0f} ns each), "
               f"NumPy reference {reference / 1e6:6.2f} M ({1e9 / reference:6.0f} ns): {fused / reference:5.1f} x;  "
               f"target >= {target / 1e6:.1f} M ({'met' if fused >= target else 'not met'})")
+        print(f"  {n:6,d} robots with the heat map: fused {heat / 1e6:6.2f} M robot-steps/s ({1e9 / heat:6.0f} ns "
+              f"each: the map costs {1e9 / heat - 1e9 / fused:4.0f} ns)")
         if args.breakdown:
             with use_kernel("numba"):
                 breakdown(runs, args.seconds)

@@ -188,3 +188,63 @@ def test_the_heat_map_is_optional_and_changes_nothing_else():
     assert full.heat.sum() > 0
     np.testing.assert_array_equal(full.samples, bare.samples)
     np.testing.assert_array_equal(full.orbit_s, bare.orbit_s)
+
+
+#: Only the bank's running means (the fused frame loop's batches): every thesis learner, both
+#: feeds, both floors, periodic and not.
+BANK_ONLY = [ArenaRun("GPR", "carpet", True, 50.0, 50.0, "aia"),
+             ArenaRun("PGW", "carpet", False, 20.0, 20.0, "atc"),
+             ArenaRun("WBR", "pvc", True, 20.0, 50.0, "iam", "residual"),
+             ArenaRun("GGY", "carpet", True, 50.0, 20.0, "default"),
+             ArenaRun("OOP", "pvc", False, 50.0, 50.0, "aia"),
+             ArenaRun("PGW", "pvc", True, 20.0, 20.0, "atc")]
+
+
+@pytest.mark.parametrize("batteries", ["full", "dying"])
+def test_the_fused_frame_loop_runs_the_frames_the_frame_by_frame_loop_runs(monkeypatch, batteries):
+    """The whole loop in one kernel (arena_sim._FusedLoop) against the same kernels called frame
+    by frame from Python: the same results to the bit, progress reports included — through
+    floor changes, batteries that die one by one until none is left, and the NumPy reference."""
+    from dataclasses import replace
+
+    from driftlab.experiments import arena_sim
+    from driftlab.robot.fleet import FLEET
+    from driftlab.robot.params import SURFACES
+
+    schedule = [(0.5, ["pvc", None, "carpet", None, None, "carpet"]), (1.2, ["carpet", "pvc", None, None, None, None])]
+    extra = {}
+    if batteries == "dying":
+        extra = {"robot_params": [replace(FLEET[r.robot], battery_runtime_min=m)
+                                  for r, m in zip(BANK_ONLY, (0.6, 1.1, 2.0, 0.9, 1.4, 1.7))],
+                 "surfaces": [SURFACES[r.floor] for r in BANK_ONLY]}
+    spans = []
+    run = arena_sim._FusedLoop.run
+
+    def simulate(kernel: str, loop: bool):
+        reports = []
+        with monkeypatch.context() as patch:
+            if loop:  # count the spans
+                patch.setattr(arena_sim._FusedLoop, "run", lambda self, *span: spans.append(span) or run(self, *span))
+            else:  # the frame-by-frame loop
+                patch.setattr(arena_sim._FusedLoop, "of", classmethod(lambda cls, *args: None))
+            with use_kernel(kernel):
+                result = simulate_arena(BANK_ONLY, 3, max_minutes=3.0, floor_schedule=schedule,
+                                        on_progress=lambda *report: reports.append(report), **extra)
+        return result, reports
+
+    (a, reports_a), (b, reports_b), (c, _) = simulate("numba", True), simulate("numba", False), simulate("numpy", False)
+    assert len(spans) >= 3  # the floor changes and the progress reports end spans
+    assert a.frames == b.frames and reports_a == reports_b and len(reports_a) >= 2
+    for p, q in zip(a.passes, b.passes):
+        for name in p:
+            np.testing.assert_array_equal(p[name], q[name], err_msg=name)
+    for name in ("samples", "correction_px", "duration_s", "heat", "orbit_s"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.calibrations == b.calibrations and sum(map(len, a.calibrations)) > len(BANK_ONLY)
+    assert sum(len(p["index"]) for p in a.passes) >= 20
+    if batteries == "dying":
+        assert a.frames < 3 * 60 * 15 and np.ptp(a.duration_s) > 30  # one by one, then all: the loop stopped
+    np.testing.assert_array_equal(a.samples, c.samples)  # and the NumPy reference (last bits of exp/log aside)
+    np.testing.assert_allclose(a.duration_s, c.duration_s)
+    for p, q in zip(a.passes, c.passes):
+        np.testing.assert_allclose(p["d_px"], q["d_px"], rtol=1e-9)

@@ -68,6 +68,26 @@ def test_the_models_cosine_and_sine_are_within_two_ulp_of_numpys():
         assert np.mean(got == want) > 0.7
 
 
+def test_the_kernels_angle_wrap_is_pythons_modulo_bit_for_bit():
+    import numba
+
+    from driftlab.robot.model_kernel import mod360
+
+    @numba.njit
+    def wrap(x, out):
+        for i in range(x.shape[0]):
+            out[i] = mod360(x[i])
+
+    rng = np.random.default_rng(5)
+    turns = np.arange(-3000, 3000) * 360.0
+    x = np.concatenate([rng.uniform(-1e7, 1e7, 100_000), rng.uniform(-720, 720, 100_000), turns,
+                        np.nextafter(turns, np.inf), np.nextafter(turns, -np.inf),
+                        [0.0, -0.0, 5e-324, -5e-324, -1e-17, 1e-17, np.nextafter(360.0, 0), -np.nextafter(360.0, 0)]])
+    got = np.empty_like(x)
+    wrap(x, got)
+    assert np.array_equal(got.view(np.int64), (x % 360.0).view(np.int64))  # the signs of zeros too
+
+
 def test_a_run_draws_the_same_alone_in_a_batch_and_when_frames_are_skipped():
     batch = keys(1000)
     alone, crowd = RunStreams([batch[417]]), RunStreams(batch)

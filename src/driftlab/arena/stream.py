@@ -117,6 +117,12 @@ class PassStream:
         self._label[ok] = region[ok]
         return out
 
+    def frame_kernel_state(self) -> tuple:
+        """The stream's packed state and criteria for :func:`driftlab.arena.stream_kernel.update_passes`
+        (besides the time and the positions), its own arrays, updated in place."""
+        return (self.radius_px, self._m, self._filter.max_speed_px_s, self._filter.jump_margin_px, self._ints,
+                self._floats, self._last_p, self._jump)
+
     def _update_fused(self, time_s: float, positions_px: np.ndarray, valid: np.ndarray | None) -> CompletedPasses:
         """:meth:`update` with the fused kernel (:mod:`driftlab.arena.stream_kernel`)."""
         import driftlab.arena.stream_kernel as stream_kernel
@@ -126,7 +132,6 @@ class PassStream:
             raise DriftlabError(f"positions_px must have shape {self._last_p.shape}, got {p.shape}")
         ok = self._all_valid if valid is None else np.ascontiguousarray(valid, dtype=bool)
         robots, index, code, d_px, duration, impossible = stream_kernel.update_passes(
-            float(time_s), p, ok, self.radius_px, self._m, self._filter.max_speed_px_s, self._filter.jump_margin_px,
-            self._ints, self._floats, self._last_p, self._jump)
+            float(time_s), p, ok, *self.frame_kernel_state())
         return CompletedPasses(robot=robots, index=index, direction=_DIRECTIONS[code], d_px=d_px,
                                duration_s=duration, impossible=impossible)

@@ -166,18 +166,29 @@ class CameraModel:
         the batch is not the streams' or a position is not finite."""
         import driftlab.camera.model_kernel as model_kernel
 
-        keys = [rng.site_keys(name) for name in model_kernel.SITES]  # type: ignore[attr-defined]
-        if keys[0].shape[0] != true_cm.shape[0]:
+        state = self.frame_kernel_state(rng, true_cm.shape[0])
+        if state is None:
             return None
-        spotted = self.reflection_spots_px is not None
-        spots = np.asarray(self.reflection_spots_px if spotted else np.zeros((0, 2)), dtype=float)
         out = np.empty((true_cm.shape[0], 2))
         valid = np.empty(true_cm.shape[0], dtype=bool)
         ok = model_kernel.observe(np.ascontiguousarray(true_cm, dtype=float), rng.frame,  # type: ignore[attr-defined]
-                                  *keys, float(self.px_per_cm), float(self.width_px), float(self.height_px),
-                                  float(self.noise_std_px), float(self.drop_probability),
-                                  float(self.reflection_probability), spotted, spots, out, valid)
+                                  *state, out, valid)
         return (out, valid) if ok else None
+
+    def frame_kernel_state(self, rng: object, n: int) -> tuple | None:
+        """The arguments :func:`driftlab.camera.model_kernel.observe` takes besides the positions,
+        the frame and its outputs, for ``n`` positions drawn from ``rng`` (None unless counter streams)."""
+        import driftlab.camera.model_kernel as model_kernel
+
+        if not is_counter_streams(rng):
+            return None
+        keys = [rng.site_keys(name) for name in model_kernel.SITES]  # type: ignore[attr-defined]
+        if keys[0].shape[0] != n:
+            return None
+        spotted = self.reflection_spots_px is not None
+        spots = np.asarray(self.reflection_spots_px if spotted else np.zeros((0, 2)), dtype=float)
+        return (*keys, float(self.px_per_cm), float(self.width_px), float(self.height_px), float(self.noise_std_px),
+                float(self.drop_probability), float(self.reflection_probability), spotted, spots)
 
     def _in_image(self, positions_px: np.ndarray) -> np.ndarray:
         """(...,) mask of positions (..., 2) px inside the image [0, width] × [0, height]."""

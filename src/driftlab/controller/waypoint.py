@@ -315,6 +315,15 @@ class Controller:
                                                        self._path, self._transform)
         return ControlStep(heading, speed, sampled, residual, raw, correction, lost)
 
+    def frame_kernel_state(self) -> tuple | None:
+        """The controller's packed state for :func:`driftlab.experiments.arena_sim_kernel.run_frames`
+        (its own arrays, updated in place): None for what only :meth:`update` does — one robot
+        calibrating at a time, a transform learner."""
+        if self.one_at_a_time or self._transform:
+            return None
+        return (self._prm.table, self._prm.code, self._targets, self._ints, self._floats, self._pairs, self._path,
+                self._all_valid)
+
     def record_passes(self, robots: np.ndarray) -> None:
         """Count completed passes (the experiment's samples, thesis §6.2) toward the periodic
         recalibration: ``robots`` holds one robot index per pass (repeats allowed)."""

@@ -181,7 +181,7 @@ def seed_spread(grid: str, seed: int, seeds: int, *, max_minutes: float = 90.0, 
     batch = [run for _ in range(seeds) for run in runs]
     run_seeds = [seed + 1 + k for k in range(seeds) for _ in runs]
     result = simulate_arena(batch, max_minutes=max_minutes, frame_rate_hz=frame_rate_hz, run_seeds=run_seeds,
-                            fleet=fleet)
+                            fleet=fleet, heat_map=False)
     reference = result.trajectory.reference_distance_px
     out: dict[tuple, dict[str, list]] = {}
     for i, (run, p) in enumerate(zip(batch, result.passes)):

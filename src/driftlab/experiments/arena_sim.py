@@ -13,7 +13,9 @@ is a :class:`~driftlab.learners.bank.LearnerBank`, and the pass stream).  Each f
 then the frame's bookkeeping — the passes found, the calibrations, the heat map, the orbits
 (:func:`_tally`; fused in :mod:`driftlab.experiments.arena_sim_kernel` unless
 ``DRIFTLAB_KERNEL=numpy``, :mod:`driftlab.kernel`).  What is kept grows with the passes and
-calibrations, not with the frames.
+calibrations, not with the frames.  When every part of a batch has a kernel (bank learners
+only), the loop itself runs in one: :func:`driftlab.experiments.arena_sim_kernel.run_frames`,
+frame for frame the same (docs/decisions.md, decision 27).
 
 A run ends when its robot's battery is empty (§6.2: "each run until the battery died"); the
 batch ends when every battery is empty or at ``max_minutes``.
@@ -32,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from driftlab.arena.passes import DIRECTIONS
 from driftlab.arena.trajectory import Trajectory, default_trajectory
 from driftlab.camera.model import CameraModel
 from driftlab.controller import ControllerParams
@@ -50,6 +53,7 @@ from driftlab.validate import check_int
 
 #: Heat-map cell size, px (40 × 30 cells over the 1600 × 1200 px arena).
 HEAT_CELL_PX = 40.0
+_DIRECTIONS = np.array(DIRECTIONS)
 #: A robot is *orbiting* its target once the direction to that target has turned by more than
 #: this (a full circle) since the robot came within :data:`ORBIT_NEAR_PX` of it, until it
 #: reaches the target (thesis §6.3: "a circular path around a target point").
@@ -191,21 +195,39 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
 
     rows, cols = int(camera.height_px // HEAT_CELL_PX), int(camera.width_px // HEAT_CELL_PX)
     heat = np.zeros((n, rows, cols) if heat_map else (n, 0, 0), dtype=np.int32)
-    found: list[tuple[np.ndarray, ...]] = []  # per frame with passes: (robot, index, direction, d, duration, bad)
-    merged = 0  # the first ``merged`` records of found each hold 1024 frames' passes
-    calibrated_at: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []  # (t, robots, γ, true offset)
-    calibrated = np.zeros(n, dtype=np.int64)
-    duration = np.full(n, np.nan)
-    ended = np.zeros(n, dtype=bool)  # runs whose battery died in an earlier frame report nothing more
-    n_alive = n
-    samples, correction = np.zeros(n, dtype=controller.samples.dtype), np.zeros((n, 2))  # frozen at each run's end
+    book = _Book(n, controller.samples.dtype)
     dt = camera.frame_interval_s
     frames = int(max_minutes * 60 / dt)
+    every = int(60 / dt) if on_progress else 0  # frames between progress reports
     orbit = _Orbit(n, controller.target_index)
     tally = _tally_fused if fused() else _tally
-    frame = 0
+    loop = _FusedLoop.of(robots, camera, streams, session, orbit, heat, book, dt) if fused() else None
+
+    def python_frame(frame: int) -> bool:
+        """One frame in Python (the reference, and every batch the fused loop does not take);
+        False if every run has ended at it."""
+        t = frame * dt
+        streams.tick()
+        observed, valid = camera.observe(robots.position_cm, rng_camera)
+        step = session.step(t, observed, valid)
+        command, done = step.command, step.passes
+        if len(done):
+            book.add_passes(done.robot, done.index, done.direction, done.d_px, done.duration_s, done.impossible)
+        new = tally(dt, observed, valid, book.ended, heat, controller, orbit, book.calibrated)
+        if len(new):
+            book.add_calibrations(np.full(len(new), t), new, controller.gamma_rad[new], robots.rcs_offset_rad[new])
+        alive = robots.battery_alive
+        if not book.record_deaths(t, alive, controller.samples, lambda: bank.correction):
+            return False
+        if every and frame % every == 0:
+            book.alive_seen[:] = alive
+        robots.roll(command.heading_deg_cw, command.speed)
+        robots.step(dt)
+        return True
+
+    frame, last = 0, 0  # the next frame to simulate, the last one simulated
     tell_floors()
-    for frame in range(frames):
+    while frame < frames:
         t = frame * dt
         while changes and t >= changes[0][0]:
             _, later = changes.pop(0)
@@ -213,43 +235,156 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
             on_floor = [f if f is not None else on_floor[i] for i, f in enumerate(later)]
             robots.set_surfaces([fleet.floor(run.robot, f) for run, f in zip(runs, on_floor)], moved)
             tell_floors()
-        streams.tick()
-        observed, valid = camera.observe(robots.position_cm, rng_camera)
-        step = session.step(t, observed, valid)
-        command, done = step.command, step.passes
-        if len(done):
-            record = (done.robot, done.index, done.direction, done.d_px, done.duration_s, done.impossible)
-            found.append(record if n_alive == n else tuple(a[~ended[done.robot]] for a in record))
-            if len(found) - merged >= 1024:  # the latest frames' records in one: memory per pass, not per frame
-                found[merged:] = [tuple(np.concatenate(c) for c in zip(*found[merged:]))]
-                merged += 1
-        new = tally(dt, observed, valid, ended, heat, controller, orbit, calibrated)
-        if len(new):
-            calibrated_at.append((t, new, controller.gamma_rad[new], robots.rcs_offset_rad[new]))
-        alive = robots.battery_alive
-        if np.count_nonzero(alive) != n_alive:
-            died = ~alive & ~ended
-            duration[died] = t
-            samples[died], correction[died] = controller.samples[died], bank.correction[died]
-            ended |= died
-            n_alive = n - int(ended.sum())
-            if not n_alive:
-                break
-        robots.roll(command.heading_deg_cw, command.speed)
-        robots.step(dt)
-        if on_progress and frame % int(60 / dt) == 0:
+        if loop is None:
+            going, last = python_frame(frame), frame
+        else:  # to the next floor change at most
+            stop = frames if not changes else min(frames, _first_frame_at(changes[0][0], dt, frame + 1))
+            going, last = loop.run(frame, stop, every)
+        frame = last + 1
+        if not going:
+            break
+        if every and last % every == 0:
+            alive = book.alive_seen
             spent = 1.0 - float(robots.battery_fraction[alive].max())
-            on_progress(t / 60, int(alive.sum()), min(1.0, max(t / (frames * dt), spent)))
+            on_progress(last * dt / 60, int(alive.sum()), min(1.0, max(last * dt / (frames * dt), spent)))
     if heat_map and orbit.heat_run[1].any():
         import driftlab.experiments.arena_sim_kernel as arena_sim_kernel
 
-        arena_sim_kernel.flush_heat(heat, orbit.heat_run)
-    last = np.isnan(duration)
-    duration[last] = (frame + 1) * dt
-    samples[last], correction[last] = controller.samples[last], bank.correction[last]
-    return ArenaResult(runs, _passes_per_run(found, n), samples, correction, duration,
-                       _calibrations_per_run(calibrated_at, n), heat if heat_map else None, frame + 1, trajectory,
+        arena_sim_kernel.flush_heat(heat.reshape(n, -1), orbit.heat_run)
+    still = np.isnan(book.duration)
+    book.duration[still] = (last + 1) * dt
+    book.samples[still], book.correction[still] = controller.samples[still], bank.correction[still]
+    return ArenaResult(runs, _passes_per_run(book.found, n), book.samples, book.correction, book.duration,
+                       _calibrations_per_run(book.calibrated_at, n), heat if heat_map else None, last + 1, trajectory,
                        orbit.seconds)
+
+
+def _first_frame_at(time_s: float, dt: float, frame: int) -> int:
+    """The first frame from ``frame`` on whose time ``frame · dt`` is at least ``time_s`` (the
+    loop's own test, so a floor change falls on the frame the frame-by-frame loop applies it)."""
+    k = max(frame, int(np.ceil(time_s / dt)) - 1)
+    while k * dt < time_s:
+        k += 1
+    return k
+
+
+class _Book:
+    """What the loop keeps of each run: the passes and calibrations found (per frame, or per
+    span of fused frames, in order), the calibrations counted, and — frozen at the frame its
+    battery died — its duration, samples and correction.  A run that has ended reports nothing
+    more."""
+
+    def __init__(self, n: int, samples_dtype: np.dtype) -> None:
+        self.n = n
+        self.found: list[tuple[np.ndarray, ...]] = []  # (robot, index, direction, d, duration, bad)
+        self.merged = 0  # the first ``merged`` records of found each hold 1024 records' passes
+        self.calibrated_at: list[tuple[np.ndarray, ...]] = []  # (t, robots, γ, true offset)
+        self.calibrated = np.zeros(n, dtype=np.int64)
+        self.duration = np.full(n, np.nan)
+        self.ended = np.zeros(n, dtype=bool)
+        self.n_alive = n
+        self.samples, self.correction = np.zeros(n, dtype=samples_dtype), np.zeros((n, 2))
+        self.alive_seen = np.ones(n, dtype=bool)  # the runs alive at the last frame a progress report was due
+
+    def add_passes(self, *record: np.ndarray) -> None:
+        """A frame's passes ``(robot, index, direction, d, duration, bad)``; those of ended runs are dropped."""
+        if self.n_alive != self.n:
+            record = tuple(a[~self.ended[record[0]]] for a in record)
+        self.found.append(record)
+        if len(self.found) - self.merged >= 1024:  # the latest records in one: memory per pass, not per frame
+            self.found[self.merged:] = [tuple(np.concatenate(c) for c in zip(*self.found[self.merged:]))]
+            self.merged += 1
+
+    def add_calibrations(self, *record: np.ndarray) -> None:
+        """Calibrations ``(t, robots, γ, true offset)``."""
+        self.calibrated_at.append(record)
+
+    def record_deaths(self, t: float, alive: np.ndarray, samples: np.ndarray, correction: Callable[[], np.ndarray],
+                      ) -> bool:
+        """End the runs whose battery died (``alive`` False); False once none is left."""
+        if np.count_nonzero(alive) != self.n_alive:
+            died = ~alive & ~self.ended
+            self.duration[died] = t
+            self.samples[died], self.correction[died] = samples[died], correction()[died]
+            self.ended |= died
+            self.n_alive = self.n - int(self.ended.sum())
+        return self.n_alive > 0
+
+
+class _FusedLoop:
+    """Spans of frames in :func:`driftlab.experiments.arena_sim_kernel.run_frames`: the loop of
+    :func:`simulate_arena` without returning to Python between frames, for a batch whose every
+    part has a kernel — counter streams, the controller's own phases (no transform learner),
+    bank learners only (Default, ATC, AIA, IAM); :meth:`of` gives None otherwise.  The frames it
+    runs are the frame-by-frame loop's to the bit (tests/test_arena_kernel.py)."""
+
+    def __init__(self, robots: SpheroModel, streams: RunStreams, parts: tuple, dt: float) -> None:
+        self.robots, self.streams, self.dt = robots, streams, dt
+        self.camera, self.control, self.learners, self.stream, self.book_state, self.book = parts
+        n = robots.n_robots
+        size = max(4 * n, 1024)  # room for the passes and calibrations of a few frames; drained after each span
+        self.out = (np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size),
+                    np.empty(size), np.empty(size, np.bool_), np.empty(size), np.empty(size, np.int64),
+                    np.empty(size), np.empty(size))
+
+    @classmethod
+    def of(cls, robots: SpheroModel, camera: CameraModel, streams: RunStreams, session: Session, orbit: _Orbit,
+           heat: np.ndarray, book: _Book, dt: float) -> _FusedLoop | None:
+        n = robots.n_robots
+        bank = session.controller.learner
+        states = (camera.frame_kernel_state(streams, n), session.controller.frame_kernel_state(),
+                  bank.frame_kernel_state() if isinstance(bank, LearnerBank) else None,
+                  robots.frame_kernel_state(dt))
+        if any(state is None for state in states):
+            return None
+        camera_state, control, learners, _ = states
+        observed, valid = np.empty((n, 2)), np.empty(n, dtype=bool)
+        control = (*control, session.last_pass_px, np.array(bank.correction, dtype=float))
+        book_state = (heat.reshape(n, -1), heat.shape[1], heat.shape[2], HEAT_CELL_PX, orbit.seconds, orbit.turned,
+                      orbit.last_bearing, orbit.last_target, ORBIT_NEAR_PX, float(np.radians(ORBIT_TURN_DEG)),
+                      orbit.heat_run, book.calibrated, book.ended, book.duration, book.samples, book.correction,
+                      book.alive_seen)
+        parts = ((*camera_state, observed, valid), control, learners, session.stream.frame_kernel_state(), book_state,
+                 book)
+        return cls(robots, streams, parts, dt)
+
+    def run(self, first: int, stop: int, every: int) -> tuple[bool, int]:
+        """Frames ``first`` … ``stop − 1``, or to the next progress report (``every`` frames;
+        0: none); ``(some run still going, the last frame simulated)``."""
+        import driftlab.experiments.arena_sim_kernel as kernel
+
+        robots, streams = self.robots, self.streams
+        plant = robots.frame_kernel_state(self.dt)  # (the floor's arrays change with set_surfaces)
+        frame = first
+        while True:
+            clock = (streams.frame, *robots.frame_kernel_clock())
+            status, frame, (stream_frame, time_s, head, applied_t), n_pass, n_cal = kernel.run_frames(
+                frame, stop, every, self.dt, clock, plant, self.camera, self.control, self.learners,
+                self.stream, self.book_state, self.out)
+            streams.tick(stream_frame - clock[0])
+            stepped = stream_frame - (status in (kernel.SPAN_ALL_ENDED, kernel.SPAN_BAD_COMMAND))
+            robots.frame_kernel_done(time_s, head, applied_t, stepped if stepped > clock[0] else None)
+            self._drain(n_pass, n_cal)
+            if status == kernel.SPAN_BAD_POSITION:
+                raise DriftlabError("positions_cm contains NaN or infinity: expected finite positions")
+            if status == kernel.SPAN_BAD_COMMAND:
+                raise DriftlabError("the controller gave a heading that is not finite or a speed outside 0-255")
+            if status == kernel.SPAN_ALL_ENDED:
+                self.book.n_alive = 0
+                return False, frame
+            if status != kernel.SPAN_FULL:
+                self.book.n_alive = self.book.n - int(self.book.ended.sum())
+                return True, frame - 1
+
+    def _drain(self, n_pass: int, n_cal: int) -> None:
+        """The span's passes and calibrations into the book."""
+        robot, index, code, d_px, duration, bad, cal_t, cal_robot, cal_gamma, cal_offset = self.out
+        if n_pass:
+            self.book.found.append((robot[:n_pass].copy(), index[:n_pass].copy(), _DIRECTIONS[code[:n_pass]],
+                                    d_px[:n_pass].copy(), duration[:n_pass].copy(), bad[:n_pass].copy()))
+        if n_cal:
+            self.book.add_calibrations(cal_t[:n_cal].copy(), cal_robot[:n_cal].copy(), cal_gamma[:n_cal].copy(),
+                                       cal_offset[:n_cal].copy())
 
 
 class _Orbit:
@@ -298,7 +433,8 @@ def _tally_fused(dt: float, observed: np.ndarray, valid: np.ndarray, ended: np.n
     import driftlab.experiments.arena_sim_kernel as arena_sim_kernel
 
     return arena_sim_kernel.tally(dt, np.ascontiguousarray(observed, dtype=float), np.ascontiguousarray(valid, bool),
-                                  ended, heat, HEAT_CELL_PX, controller.trajectory.targets_px, controller.target_index,
+                                  ended, heat.reshape(len(heat), -1), heat.shape[1], heat.shape[2], HEAT_CELL_PX,
+                                  controller.trajectory.targets_px, controller.target_index,
                                   controller.positions_px, controller.phase, controller.calibrations, calibrated,
                                   orbit.seconds, orbit.turned, orbit.last_bearing, orbit.last_target, ORBIT_NEAR_PX,
                                   float(np.radians(ORBIT_TURN_DEG)), orbit.heat_run)
@@ -321,11 +457,11 @@ def _passes_per_run(found: list[tuple[np.ndarray, ...]], n: int) -> list[dict[st
             for a, b in zip(bounds[:-1], bounds[1:])]
 
 
-def _calibrations_per_run(found: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]],
-                          n: int) -> list[list[tuple[float, float, float]]]:
-    """Each run's ``(time_s, gamma_rad, true_offset_rad)`` calibrations, from the frames' records."""
+def _calibrations_per_run(found: list[tuple[np.ndarray, ...]], n: int) -> list[list[tuple[float, float, float]]]:
+    """Each run's ``(time_s, gamma_rad, true_offset_rad)`` calibrations, from the records ``(t,
+    robots, γ, true offset)`` of the frames (or spans of frames), in order."""
     out: list[list[tuple[float, float, float]]] = [[] for _ in range(n)]
     for t, robots, gamma, offset in found:
-        for i, g, o in zip(robots.tolist(), gamma.tolist(), offset.tolist()):
-            out[i].append((t, g, o))
+        for ti, i, g, o in zip(t.tolist(), robots.tolist(), gamma.tolist(), offset.tolist()):
+            out[i].append((ti, g, o))
     return out

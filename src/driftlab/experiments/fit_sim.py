@@ -345,7 +345,7 @@ class _Evaluator:
                     floors.append(fleet.floor(cell.robot, cell.floor))
                     seeds.append(seed)
         result = simulate_arena(runs, run_seeds=seeds, max_minutes=self.minutes, fleet=self.fleet,
-                                robot_params=params, surfaces=floors)
+                                robot_params=params, surfaces=floors, heat_map=False)
         reference = result.trajectory.reference_distance_px
         out = np.full((len(runs), 4), np.nan)
         for i, (run, p) in enumerate(zip(runs, result.passes)):

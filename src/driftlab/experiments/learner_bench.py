@@ -537,7 +537,7 @@ def run_arena_bench(seeds: int = 3, seed: int = 0, learners: Sequence[str] | Non
             on_progress(fraction)
 
     result = simulate_arena(batch, max_minutes=max_minutes, run_seeds=run_seeds, on_progress=progress,
-                            floor_schedule=schedule)
+                            floor_schedule=schedule, heat_map=False)
     reference = result.trajectory.reference_distance_px
     table = Table(["scenario", "robot", "setting", "learner", "seed", "samples", *ARENA_METRICS])
     score: dict[tuple[str, int, int, str], tuple[float, float]] = {}

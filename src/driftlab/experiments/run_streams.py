@@ -93,9 +93,9 @@ class RunStreams:
         """The current frame (0 until the first :meth:`tick`)."""
         return self._frame
 
-    def tick(self) -> None:
-        """The next frame."""
-        self._frame += 1
+    def tick(self, frames: int = 1) -> None:
+        """The next frame (or ``frames`` frames on: what a kernel that drew them itself ran)."""
+        self._frame += frames
         self._used.clear()
 
     def site_keys(self, site: str) -> np.ndarray:

@@ -124,7 +124,7 @@ def arena_batch(grid: str, seeds: Sequence[int], max_minutes: float,
     robots = None if fleet is None else Fleet.from_dict(fleet)
     runs = grid_runs(grid)
     result = simulate_arena(runs * len(seeds), max_minutes=max_minutes,
-                            run_seeds=[s for s in seeds for _ in runs], fleet=robots)
+                            run_seeds=[s for s in seeds for _ in runs], fleet=robots, heat_map=False)
     out = {}
     for k, seed in enumerate(seeds):
         arena = sweep_arena_table(result, range(k * len(runs), (k + 1) * len(runs)))

@@ -90,6 +90,25 @@ class LearnerBank:
                 out[members] = learner.apply_transform(out[members])
         return out
 
+    def frame_kernel_state(self) -> tuple | None:
+        """Every group for :func:`driftlab.experiments.arena_sim_kernel.run_frames`: ``(kinds,
+        alphas, periodic, members, corrections, counts, memories)`` — kinds 0 Default, 1 running
+        mean, 2 ATC; the last four numba lists of the learners' own arrays — or None unless every
+        learner is one of :data:`_FUSED_KINDS` with state for its members."""
+        from numba.typed import List
+
+        codes = {"default": 0, "incremental": 1, "atc": 2}
+        if any(kind is None or learner.batch_shape != (len(members),)
+               for learner, members, kind in zip(self.learners, self._members, self._fused_kinds)):
+            return None
+        kinds = np.array([codes[kind] for kind in self._fused_kinds], dtype=np.int64)
+        alphas = np.array([float(getattr(learner, "alpha", 0.0)) for learner in self.learners])
+        periodic = np.array([bool(getattr(learner, "periodic", False)) for learner in self.learners])
+        memories = [learner._memory if kind == "atc" else np.zeros((0, 0, 2))
+                    for learner, kind in zip(self.learners, self._fused_kinds)]
+        return (kinds, alphas, periodic, List(self._members), List([learner._correction for learner in self.learners]),
+                List([learner._count for learner in self.learners]), List(memories))
+
     def update(self, errors: np.ndarray, mask: np.ndarray | None = None,
                command: np.ndarray | None = None) -> np.ndarray:
         """Each group's errors to its learner; ``command`` (``(N, 2)``, the displacement each

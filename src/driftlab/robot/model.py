@@ -389,6 +389,18 @@ class SpheroModel:
         """The step after the latency queue, in the kernel (:mod:`driftlab.robot.model_kernel`)."""
         import driftlab.robot.model_kernel as mk
 
+        k = self._kernel_arrays(dt_s)
+        mk.step(float(dt_s), self._rng.frame, self._wobbly, k["keys"], k["robot"], k["floor"], k["factors"],
+                self._p, self._psi, self._offset, self._charge, self._alive, self._v, self._command_deg,
+                self._command_speed, self._gripping, self._grip_left_s, self._pending_kick_rad, self._slip_state,
+                k["words"])
+        self._time_s += dt_s
+
+    def _kernel_arrays(self, dt_s: float) -> dict[str, np.ndarray]:
+        """The kernel's parameter matrices, stream keys and scratch for steps of ``dt_s`` (made
+        once, the floor's again after :meth:`set_surfaces`)."""
+        import driftlab.robot.model_kernel as mk
+
         k = self._kernel
         if "robot" not in k:
             k["robot"] = np.ascontiguousarray([self._robot[name] for name in mk.ROBOT_ROWS], dtype=float)
@@ -399,11 +411,35 @@ class SpheroModel:
             k.pop("factors", None)
         if k.get("dt") != dt_s or "factors" not in k:
             k["factors"], k["dt"] = mk.step_factors(self._robot, self._floor, self._drift_rate, dt_s), dt_s
-        mk.step(float(dt_s), self._rng.frame, self._wobbly, k["keys"], k["robot"], k["floor"], k["factors"],
+        return k
+
+    def frame_kernel_state(self, dt_s: float) -> tuple | None:
+        """What :func:`driftlab.experiments.arena_sim_kernel.run_frames` rolls and steps, the
+        model's own arrays (updated in place): None unless the model draws from counter streams
+        (the kernels' numbers).  :meth:`frame_kernel_clock` and :meth:`frame_kernel_done` carry
+        the scalars in and out."""
+        if not self._counter:
+            return None
+        if dt_s != self._kernel.get("checked_dt"):
+            check_number("dt_s", dt_s, low=0.0, low_open=True, unit="s")
+            self._kernel["checked_dt"] = dt_s
+        k = self._kernel_arrays(dt_s)
+        return (self._wobbly, self._delayed, self._uniform_latency, k["keys"], k["robot"], k["floor"], k["factors"],
                 self._p, self._psi, self._offset, self._charge, self._alive, self._v, self._command_deg,
                 self._command_speed, self._gripping, self._grip_left_s, self._pending_kick_rad, self._slip_state,
-                k["words"])
-        self._time_s += dt_s
+                k["words"], self._queue_deg, self._queue_speed, self._queue_t, self._latency)
+
+    def frame_kernel_clock(self) -> tuple[float, int, float]:
+        """``(time, queue head, time of the queued command in force)``."""
+        return self._time_s, self._head, self._applied_t
+
+    def frame_kernel_done(self, time_s: float, head: int, applied_t: float, stepped_frame: int | None) -> None:
+        """Take back the scalars after the kernel's frames; ``stepped_frame``: the streams' frame
+        of its last step (None: it stepped none)."""
+        self._time_s, self._head, self._applied_t = float(time_s), int(head), float(applied_t)
+        if stepped_frame is not None:
+            self._stepped_frame = int(stepped_frame)
+            self._wrapped_offset = None
 
     # -- observed and true state -----------------------------------------------------------------
 

@@ -65,11 +65,20 @@ def cos_sin(x):
 
 @numba.njit(inline="always", **JIT_OPTIONS)
 def mod360(x):
-    """``x % 360.0`` with NumPy's (Python's) semantics, exactly; without ``fmod`` for x in [0, 360)
-    (where it is ``x``, but +0 for −0)."""
-    if 0.0 <= x < 360.0:
-        return x + 0.0
-    return x % 360.0
+    """``x % 360.0`` with NumPy's (Python's) semantics, bit for bit, for finite ``|x| < 2⁴⁴``,
+    without ``fmod`` (a libm loop whose cost grows with ``|x|``: the heading ``ψ`` is not wrapped,
+    so a robot that has turned for an hour costs ≈ 20 ns a call).
+
+    ``t = trunc(x / 360)`` is the quotient ``fmod`` uses, or one too large in magnitude when the
+    division rounds up onto an integer (it never rounds below one); ``t·360`` is exact (360 has
+    six significant bits) and ``x − t·360`` is exact by Sterbenz's lemma, so ``r`` is ``fmod(x, 360)``,
+    or that less ``360`` towards zero — told by its sign — which adding ``±360`` undoes exactly.
+    Then Python's rule: a negative remainder plus 360, +0 for a zero one (tested against ``%``
+    on adversarial values, multiples of 360 and their neighbours included)."""
+    t = math.trunc(x / 360.0)
+    r = x - t * 360.0
+    fm = r + math.copysign(360.0, x) if (r != 0.0 and (r < 0.0) != (x < 0.0)) else r
+    return fm + 360.0 if fm < 0.0 else fm + 0.0
 
 
 def step_factors(robot: dict[str, np.ndarray], floor: dict[str, np.ndarray], drift_rate: np.ndarray,
