@@ -6,16 +6,19 @@ learners, pass detection, the orbit and calibration bookkeeping) at 1,000 and 10
 with the numba kernels (``DRIFTLAB_KERNEL=numba``) and with the NumPy reference (the baseline,
 same run), and their ratio; the same fused step with the per-run heat map on (what ``reproduce
 arena`` draws its position figures from; a sweep, ``fit-sim`` and ``bench learners`` run
-without it) and what the map costs; the setup time of 10,000 robots (after a warm-up call, so numba's compilation is
-excluded; the compilation itself is timed in a fresh process with an empty numba cache); and
-the memory per robot (tracemalloc peak of a whole run / N: the state, the heat map, the
+without it) and what the map costs — each the median of ``--repeats`` measurements, interleaved
+(the best fused one besides); the setup time of 10,000 robots (after a warm-up call, so numba's
+compilation is excluded; the compilation itself is timed in a fresh process with an empty numba
+cache); and the memory per robot (tracemalloc peak of a whole run / N: the state, the heat map, the
 per-frame temporaries and the passes found).  Targets (issue 9): >= 3 M robot-steps/s at
 10,000 robots and >= 1.6 M at 1,000 on one core; setup < 0.2 s.
 
-    python benchmarks/bench_kernel.py [--robots 1000 10000] [--seconds 60] [--grid] [--breakdown] [--no-compile]
+    python benchmarks/bench_kernel.py [--robots 1000 10000] [--seconds 30] [--repeats 3] [--grid] [--breakdown]
+        [--no-compile]
 
 ``--grid`` runs the ``thesis`` grid's mix of robots, floors and learners (repeated up to N)
-instead of one configuration; ``--breakdown`` also prints where the fused step's time goes.
+instead of one configuration; ``--breakdown`` also prints where the step's time goes, stage by
+stage (in the frame-by-frame loop, whose Python between the stages the fused loop does without).
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ import tempfile
 import time
 import tracemalloc
 from unittest import mock
+
+import numpy as np
 
 from driftlab.experiments.arena import grid_runs
 from driftlab.experiments.arena_sim import ArenaRun, simulate_arena
@@ -136,7 +141,8 @@ def breakdown(runs: list[ArenaRun], seconds: float) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, nargs="+", default=[1000, 10000], help="batch sizes")
-    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per measurement")
+    ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per measurement")
+    ap.add_argument("--repeats", type=int, default=3, help="measurements of each rate (the median is printed)")
     ap.add_argument("--grid", action="store_true", help="the thesis grid's mix instead of one configuration")
     ap.add_argument("--breakdown", action="store_true", help="print where the fused step's time goes")
     ap.add_argument("--no-compile", action="store_true", help="skip timing the cold compilation")
@@ -153,15 +159,19 @@ def main() -> None:
         timed(scenario(20, True), 5.0)  # warm-up: load the compiled kernels
     for n in args.robots:
         runs = scenario(n, args.grid)
-        with use_kernel("numpy"):
-            reference = rate(runs, args.seconds)
-        with use_kernel("numba"):
-            fused = rate(runs, args.seconds)
-            heat = rate(runs, args.seconds, heat_map=True)
+        rates: dict[str, list[float]] = {"reference": [], "fused": [], "heat": []}
+        for _ in range(args.repeats):  # interleaved: a shared machine's slow spells fall on all three
+            with use_kernel("numpy"):
+                rates["reference"].append(rate(runs, args.seconds))
+            with use_kernel("numba"):
+                rates["fused"].append(rate(runs, args.seconds))
+                rates["heat"].append(rate(runs, args.seconds, heat_map=True))
+        reference, fused, heat = (float(np.median(rates[k])) for k in ("reference", "fused", "heat"))
         target = TARGET_10K if n >= 10000 else TARGET_1K
-        print(f"  {n:6,d} robots: fused {fused / 1e6:6.2f} M robot-steps/s ({1e9 / fused:6.0f} ns each), "
-              f"NumPy reference {reference / 1e6:6.2f} M ({1e9 / reference:6.0f} ns): {fused / reference:5.1f} x;  "
-              f"target >= {target / 1e6:.1f} M ({'met' if fused >= target else 'not met'})")
+        verdict = "met" if fused >= target else "not met"
+        print(f"  {n:6,d} robots: fused {fused / 1e6:6.2f} M robot-steps/s ({1e9 / fused:6.0f} ns each; best "
+              f"{max(rates['fused']) / 1e6:.2f} M), NumPy reference {reference / 1e6:6.2f} M ({1e9 / reference:6.0f} "
+              f"ns): {fused / reference:5.1f} x;  target >= {target / 1e6:.1f} M ({verdict})")
         print(f"  {n:6,d} robots with the heat map: fused {heat / 1e6:6.2f} M robot-steps/s ({1e9 / heat:6.0f} ns "
               f"each: the map costs {1e9 / heat - 1e9 / fused:4.0f} ns)")
         if args.breakdown:

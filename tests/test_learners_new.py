@@ -326,9 +326,10 @@ def _kernel_runs(make, errors, masks):
 
 
 @pytest.mark.parametrize("make", [Kalman, Huber, lambda: Kalman(noise_sd=1.5), BOCPD, lambda: BOCPD(slots=6),
-                                  Cusum, lambda: Cusum(noise_sd=1.5, threshold=3.0), lambda: Cusum(min_samples=4)],
-                         ids=["kalman", "huber", "kalman-known-noise", "bocpd", "bocpd-6", "cusum", "cusum-known-noise",
-                              "cusum-min-samples"])
+                                  lambda: BOCPD(noise_sd=1.5), Cusum, lambda: Cusum(noise_sd=1.5, threshold=3.0),
+                                  lambda: Cusum(min_samples=4)],
+                         ids=["kalman", "huber", "kalman-known-noise", "bocpd", "bocpd-6", "bocpd-known-noise", "cusum",
+                              "cusum-known-noise", "cusum-min-samples"])
 def test_the_fused_kernels_give_the_numpy_references_results(make, small_batches_fused):
     """Past the warm-ups (where the kernels run), through steps, a wild sample, a sample 10⁶ off
     (BOCPD's log space) and streams out of step after masked updates: the same corrections."""
@@ -381,6 +382,30 @@ def test_the_fused_arctangent_is_numpys():
     turns = np.concatenate([np.linspace(-2 * np.pi, 2 * np.pi, 401), rng.normal(0.0, 1e-3, 200)])
     cos_sin = np.array([_cos_sin.py_func(x) for x in turns])
     np.testing.assert_allclose(cos_sin, np.stack([np.cos(turns), np.sin(turns)], axis=-1), rtol=0, atol=1e-14)
+
+
+def test_the_fused_single_precision_exponential_is_the_references_bit_for_bit():
+    """BOCPD's Cephes expf: the same float32 operations in both forms (down to the sub-normals and
+    the clamp below −104), within 1e-7 of e^x where float32 is normal."""
+    import numba
+
+    from driftlab.learners.bocpd_kernel import exp32 as fused_exp32
+    from driftlab.learners.expf import exp32
+
+    @numba.njit
+    def fused(x, out):
+        for i in range(x.size):
+            out[i] = fused_exp32(x[i])
+
+    rng = np.random.default_rng(17)
+    x = np.concatenate([np.linspace(-120.0, 0.0, 4001), -rng.chisquare(2, 2000) / 2, [0.0, -0.0, -1e-30]])
+    x = x.astype(np.float32)
+    got = np.empty_like(x)
+    fused(x, got)
+    np.testing.assert_array_equal(got.view(np.int32), exp32(x.copy()).view(np.int32))
+    normal = x > -87.0
+    np.testing.assert_allclose(got[normal], np.exp(x[normal].astype(float)), rtol=1e-7)
+    assert got[x < -104.0].max() < 1e-44 and got.dtype == np.float32
 
 
 def test_the_fused_noise_estimate_is_the_reference_bit_for_bit(small_batches_fused):

@@ -32,10 +32,12 @@ lengths did (``docs/decisions.md``, decisions 24 and 25).  The noise ``σ`` is e
 (:mod:`driftlab.learners.noise_scale`) unless ``noise_sd`` is given.
 
 **Precision and speed.**  The predictive's exponential is taken in single precision (it is a
-weight; 1e-7 relative changes no correction that matters, and it costs a quarter of a double
-one); a stream whose every run's predictive under-flows is weighed in log space.  The step is
-written twice (:mod:`driftlab.kernel`): the NumPy reference below, and fused loops
-(:mod:`driftlab.learners.bocpd_kernel`) for big batches; the two are tested equal.
+weight; 1e-7 relative changes no correction that matters), by Cephes' ``expf`` written out
+(:mod:`driftlab.learners.expf`), so that the fused loop computes it operation for operation, 8
+to a vector; a stream whose every run's predictive under-flows is weighed in log space.  The
+step is written twice (:mod:`driftlab.kernel`): the NumPy reference below, and one fused call
+(:mod:`driftlab.learners.bocpd_kernel`) for big batches; the two are tested equal
+(``docs/decisions.md``, decision 28).
 
 >>> learner = BOCPD(noise_sd=1.0)
 >>> for e in [0.1, -0.2, 0.1, 0.0, 6.0, 6.2, 5.8]:
@@ -50,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from driftlab.learners.expf import exp32
 from driftlab.learners.noise_scale import update_noise_scale, use_fused
 from driftlab.learners.stateful import ArrayLearner, Layout
 from driftlab.validate import check_int, check_number
@@ -104,13 +107,11 @@ class BOCPD(ArrayLearner):
     def _step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
               state: dict[str, np.ndarray]) -> None:
         work = self._work
+        if use_fused(count.size) and errors.flags.c_contiguous and correction.flags.c_contiguous \
+                and self._fused_step(errors, count, correction, state):
+            return
         e = work("e", (2,) + count.shape)
-        if use_fused(count.size) and errors.flags.c_contiguous:
-            import driftlab.learners.bocpd_kernel as bocpd_kernel
-
-            bocpd_kernel.split_axes(errors.reshape(-1, 2), e.reshape(2, -1))  # e is a fresh C-ordered work array
-        else:
-            e[...] = np.moveaxis(errors, -1, 0)  # (2,) + batch
+        e[...] = np.moveaxis(errors, -1, 0)  # (2,) + batch
         low = count.min() if count.size else -1  # -1: no streams
         if self.noise_sd is None:
             r = update_noise_scale(e, count, state["last"], state["dvar"], self.memory, out=work("r", e.shape))
@@ -118,24 +119,23 @@ class BOCPD(ArrayLearner):
                 r = np.where(count == 0, 1.0, r)  # one run only: its weight does not need r
         else:
             r = np.full(e.shape, self.noise_sd**2)
-        if low > 0 and correction.flags.c_contiguous and use_fused(count.size) \
-                and self._fused_step(e, r, correction, state):
-            return
         inv_r = np.divide(1.0, r, out=r)
         w, n, m = state["w"], state["n"], state["m"]
         slots = (self.slots,) + count.shape
         # 1. the predictive probability of the sample under each run length (both axes):
         #    N(e; m, r f) per axis, f = 1 + 1/n, i.e. ∝ e^{−(z_x + z_y) / (2f)} / f with z = (e − m)² / r.
-        inv_f = np.add(n, 1.0, out=work("inv_f", slots))
-        np.divide(n, inv_f, out=inv_f)  # 1/f = n / (n + 1)
+        step = np.add(n, 1.0, out=work("step", slots))
+        np.divide(1.0, step, out=step)  # 1/(n + 1): also the step of the growth below
+        inv_f = np.multiply(n, step, out=work("inv_f", slots))  # 1/f = n / (n + 1)
         d = np.subtract(e, m, out=work("d", m.shape))  # (slots, 2) + batch
         z = np.multiply(d, d, out=work("z", m.shape))
         z *= inv_r
         quad = np.add(z[:, 0], z[:, 1], out=work("quad", slots))
         quad *= inv_f
-        # the exponential in single precision (a weight: 1e-7 relative is harmless), a quarter of the cost
+        # the exponential in single precision (a weight: 1e-7 relative is harmless), by exp32
         pred32 = np.multiply(quad, -0.5, out=work("pred32", slots, np.float32), casting="same_kind")
-        np.exp(pred32, out=pred32)
+        exp32(pred32, (work("exp32_k", slots, np.float32), work("exp32_r", slots, np.float32),
+                       work("exp32_bits", slots, np.int32)))
         pred = np.multiply(pred32, inv_f, out=work("pred", slots))
         total = np.einsum("k...,k...->...", w, pred, out=work("total", count.shape))
         if total.min(initial=np.inf) > TINY:
@@ -154,7 +154,7 @@ class BOCPD(ArrayLearner):
         w *= np.divide(1.0, total, out=total)
         # 2. every run grows by the sample
         n += 1.0
-        d *= np.divide(1.0, n, out=inv_f)[:, None]
+        d *= step[:, None]
         m += d
         estimate = np.einsum("k...,ka...->a...", w, m, out=work("estimate", e.shape))
         np.moveaxis(correction, -1, 0)[...] = estimate
@@ -165,29 +165,26 @@ class BOCPD(ArrayLearner):
             return
         self._prune(w, n, m, estimate)
 
-    def _fused_step(self, e: np.ndarray, r: np.ndarray, correction: np.ndarray, state: dict[str, np.ndarray]) -> bool:
-        """The step after the noise estimate by the fused loops (:mod:`driftlab.learners.bocpd_kernel`);
-        ``False``, with the state untouched, when a stream must be weighed in log space."""
+    def _fused_step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
+                    state: dict[str, np.ndarray]) -> bool:
+        """The whole step by one fused call (:func:`driftlab.learners.bocpd_kernel.step`); ``False``,
+        with nothing done, when a stream takes its first error (the reference's case)."""
         import driftlab.learners.bocpd_kernel as bocpd_kernel
 
-        streams = e[0].size
+        streams = count.size
         flat, per_run = (2, streams), (self.slots, streams)
         work = self._work
-        w, n = state["w"].reshape(per_run), state["n"].reshape(per_run)
-        m = state["m"].reshape((self.slots, 2, streams))
-        e, r = e.reshape(flat), r.reshape(flat)
-        inv_f, quad, pred = work("inv_f", per_run), work("quad", per_run), work("pred", per_run)
-        exponent = work("pred32", per_run, np.float32)
-        bocpd_kernel.exponents(e, r, n, m, inv_f, quad, exponent, work("inv_r", flat))
-        np.exp(exponent, out=exponent)
-        total = work("total", (streams,))
-        bocpd_kernel.weigh(exponent, inv_f, w, pred, total)
-        if not total.min(initial=np.inf) > TINY:
-            return False
-        scratch = self._work("prune_index", flat, np.int64), self._work("prune_value", flat)
-        bocpd_kernel.grow(e, pred, total, w, n, m, self.hazard, self._kappa, work("estimate", flat),
-                          correction.reshape(streams, 2), *scratch)
-        return True
+        if self.noise_sd is None:
+            last, dvar, noise_var = state["last"].reshape(flat), state["dvar"].reshape(flat), -1.0
+        else:
+            last = dvar = work("r", flat)  # unused
+            noise_var = self.noise_sd**2
+        return bocpd_kernel.step(errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory,
+                                 noise_var, state["w"].reshape(per_run), state["n"].reshape(per_run),
+                                 state["m"].reshape((self.slots, 2, streams)), self.hazard, self._kappa, TINY,
+                                 correction.reshape(streams, 2), work("e", flat), work("r", flat),
+                                 work("step", per_run), work("pred", per_run), work("pred32", per_run, np.float32),
+                                 work("scratch", (bocpd_kernel.SCRATCH_ROWS, streams)))
 
     def _prune(self, w: np.ndarray, n: np.ndarray, m: np.ndarray, estimate: np.ndarray) -> None:
         """The least probable run of each stream makes way for a new one, its probability added to

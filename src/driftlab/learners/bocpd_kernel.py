@@ -2,122 +2,216 @@
 
 The NumPy reference (:meth:`BOCPD._step <driftlab.learners.bocpd.BOCPD._step>`) is the
 definition; at 10,000 streams its dozens of passes over ``(slots, 2, N)`` arrays cost more than
-the arithmetic.  Here the same step is three loops around the exponential, which NumPy takes in
-single precision exactly as the reference does:
+the arithmetic.  Here the whole step is one call, :func:`step`, of a few loops along the streams,
+each over a handful of arrays so that it vectorises (a loop that touches many arrays is left
+scalar by the compiler: it cannot prove them apart):
 
-1. :func:`exponents` — per run and stream: ``1/f = n/(n + 1)`` and the exponent
-   ``−(z_x + z_y)/(2f)`` (single precision);
-2. :func:`weigh` — the predictives ``e^{…}/f`` and their total per stream (the caller falls back
-   on the reference when a stream's total is too small: log space);
-3. :func:`grow` — the weights normalised, every run grown by the sample, the estimate, the
-   hazard, and :func:`prune`: the least probable run makes way for a new one, its probability
-   added to the most probable's (the first minimum and maximum, NumPy's tie rule).
+1. the errors axis-first, the noise estimate (:func:`driftlab.learners.noise_scale_kernel.update`),
+   ``1/r``;
+2. per run: ``1/(n + 1)``, ``1/f = n/(n + 1)`` and the exponent ``−(z_x + z_y)/(2f)`` (single
+   precision); the exponentials by :func:`exp32`, a loop of its own over float32 (8 to a vector);
+   the predictives ``e^{…}/f`` times the run's probability, and their total per stream;
+3. a stream whose total is below ``TINY`` is weighed in log space (:func:`_log_space`: a rare,
+   scalar path, as the reference's);
+4. per run: the probability normalised and the estimate; the least and most probable run after
+   the hazard (the first minimum and maximum: NumPy's tie rule); then per run every run grown by
+   the sample, and the pruning — the least probable's place to a new run, its probability to the
+   most probable's; the correction.  Choices are selects, not branches (the comparisons are
+   unpredictable), and no select keeps the value of the array it is stored to (that becomes a
+   masked store, slow on x86).
 
-Elementwise expressions are in the reference's order of operations; the sums over runs may be
-added in another order than NumPy's ``einsum``, so the two agree to rounding (1e-12).  Arrays
-are flat: ``(slots, N)`` per run, ``(slots, 2, N)`` per run and axis, ``(2, N)`` per axis.
+Elementwise expressions are in the reference's order of operations (and :func:`exp32` is the
+reference's :func:`~driftlab.learners.expf.exp32` operation for operation, in float32); the sums
+over runs may be added in another order than NumPy's ``einsum``, so the two agree to rounding
+(1e-12).  Arrays are flat: ``(slots, N)`` per run, ``(slots, 2, N)`` per run and axis, ``(2, N)``
+per axis.
 """
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
+import driftlab.learners.noise_scale_kernel as noise_scale_kernel
 from driftlab.kernel import JIT_OPTIONS
+from driftlab.learners.expf import C1, C2, LOG2E, LOW, P
+
+_P0, _P1, _P2, _P3, _P4, _P5 = P
+_HALF, _ONE = np.float32(0.5), np.float32(1.0)
+_TWO_M32 = np.float32(2.0**-32)
+#: The rows of :func:`step`'s ``scratch``: the total, ``1/r`` (2), the estimate (2), then twice the
+#: least and most probable run's probability and place (as floats).
+_TOTAL, _INV_R, _EST, _FIND = 0, 1, 3, 5
+SCRATCH_ROWS = 13
+
+
+@intrinsic
+def _float32_from_bits(typingctx, bits):  # pragma: no cover - compiled
+    """The float32 whose IEEE bits are the int32 ``bits`` (a bit cast: it vectorises)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.FloatType())
+
+    return types.float32(types.int32), codegen
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def exp32(x):  # pragma: no cover - compiled
+    """:func:`driftlab.learners.expf.exp32` for one float32 ``x ≤ 0``: the same float32 operations
+    (the power of two ``2^(k + 32)`` by a bit cast, then ``2^−32``, as there)."""
+    x = x if x > LOW else LOW
+    k = np.floor(LOG2E * x + _HALF)
+    r = x - k * C1
+    r = r - k * C2
+    p = ((((_P0 * r + _P1) * r + _P2) * r + _P3) * r + _P4) * r + _P5
+    p = p * (r * r) + r + _ONE
+    bits = (np.int32(k) + np.int32(127 + 32)) << np.int32(23)
+    return p * _float32_from_bits(np.int32(bits)) * _TWO_M32
 
 
 @numba.njit(**JIT_OPTIONS)
-def exponents(e, r, n, m, inv_f, quad, exponent, inv_r):  # pragma: no cover - compiled
-    """``inv_r``: ``(2, N)`` scratch, ``1/r``."""
-    slots, streams = n.shape
-    half = -0.5
-    for a in range(2):
-        for i in range(streams):
-            inv_r[a, i] = 1.0 / r[a, i]
-    for k in range(slots):
-        for i in range(streams):
-            f = n[k, i] / (n[k, i] + 1.0)
-            d0 = e[0, i] - m[k, 0, i]
-            d1 = e[1, i] - m[k, 1, i]
-            q = (d0 * d0 * inv_r[0, i] + d1 * d1 * inv_r[1, i]) * f
-            inv_f[k, i] = f
-            quad[k, i] = q
-            exponent[k, i] = np.float32(q * half)
-
-
-@numba.njit(**JIT_OPTIONS)
-def weigh(exponent, inv_f, w, pred, total):  # pragma: no cover - compiled
+def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, tiny, correction, e, r, grow,
+         u, exponent, scratch):  # pragma: no cover - compiled
+    """The whole step, in place; ``False``, with the state untouched, if a stream takes its first
+    error (the reference's case).  ``errors``, ``correction`` ``(N, 2)``; ``count`` ``(N,)``;
+    ``last``, ``dvar`` ``(2, N)`` the noise estimate's state, unused if ``noise_var > 0`` (a known
+    noise variance); ``w``, ``n`` ``(slots, N)``, ``m`` ``(slots, 2, N)`` the runs.  Work arrays:
+    ``e``, ``r`` ``(2, N)``; ``grow``, ``u`` ``(slots, N)``; ``exponent`` ``(slots, N)`` float32;
+    ``scratch`` ``(SCRATCH_ROWS, N)``."""
     slots, streams = w.shape
+    # 1. the errors axis-first, the noise estimate
+    e0, e1 = e[0], e[1]
+    fewest = 1
+    for i in range(streams):
+        e0[i] = errors[i, 0]
+        e1[i] = errors[i, 1]
+        fewest = min(fewest, count[i])
+    if fewest < 1:
+        return False
+    if noise_var > 0.0:
+        r[...] = noise_var
+    else:
+        noise_scale_kernel.update(e, count, last, dvar, memory, r)
+    total, inv_r0, inv_r1 = scratch[_TOTAL], scratch[_INV_R], scratch[_INV_R + 1]
+    est0, est1 = scratch[_EST], scratch[_EST + 1]
+    r0, r1 = r[0], r[1]
+    for i in range(streams):
+        inv_r0[i] = 1.0 / r0[i]
+        inv_r1[i] = 1.0 / r1[i]
+    # 2. the predictive of the sample under each run, times its probability
+    for k in range(slots):
+        nk, mk0, mk1, gk, xk = n[k], m[k, 0], m[k, 1], grow[k], exponent[k]
+        for i in range(streams):
+            g = 1.0 / (nk[i] + 1.0)
+            f = nk[i] * g
+            d0 = e0[i] - mk0[i]
+            d1 = e1[i] - mk1[i]
+            quad = (d0 * d0 * inv_r0[i] + d1 * d1 * inv_r1[i]) * f
+            gk[i] = g
+            xk[i] = np.float32(quad * -0.5)
+    flat = exponent.reshape(-1)
+    for i in range(flat.shape[0]):
+        flat[i] = exp32(flat[i])
     for i in range(streams):
         total[i] = 0.0
     for k in range(slots):
+        wk, nk, gk, xk, uk = w[k], n[k], grow[k], exponent[k], u[k]
         for i in range(streams):
-            v = np.float64(exponent[k, i]) * inv_f[k, i]
-            pred[k, i] = v
-            total[i] += w[k, i] * v
-
-
-@numba.njit(**JIT_OPTIONS)
-def grow(e, pred, total, w, n, m, hazard, kappa, estimate, correction, index, value):  # pragma: no cover - compiled
-    """``index`` ``(2, N)`` integer and ``value`` ``(2, N)`` float scratch arrays (:func:`prune`)."""
-    slots, streams = w.shape
-    keep = 1.0 - hazard
+            v = wk[i] * (np.float64(xk[i]) * (nk[i] * gk[i]))
+            uk[i] = v
+            total[i] += v
+    # 3. a sample far off every probable run: weighed in log space
+    for i in range(streams):
+        if not total[i] > tiny:
+            total[i] = _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, i, kappa)
     for i in range(streams):
         total[i] = 1.0 / total[i]
-    inv_n = value[0]  # scratch until the pruning
+        est0[i] = 0.0
+        est1[i] = 0.0
+    # 4. the runs' probabilities normalised, the estimate (the runs grown by the sample)
     for k in range(slots):
+        uk = u[k]
         for i in range(streams):
-            w[k, i] = w[k, i] * pred[k, i] * total[i]
-            n[k, i] = n[k, i] + 1.0
-            inv_n[i] = 1.0 / n[k, i]
+            uk[i] = uk[i] * total[i]
         for a in range(2):
+            mka, ea, gk, esta = m[k, a], e[a], grow[k], scratch[_EST + a]
             for i in range(streams):
-                m[k, a, i] = m[k, a, i] + (e[a, i] - m[k, a, i]) * inv_n[i]
-    for a in range(2):
-        for i in range(streams):
-            estimate[a, i] = w[0, i] * m[0, a, i]
-        for k in range(1, slots):
-            for i in range(streams):
-                estimate[a, i] += w[k, i] * m[k, a, i]
+                esta[i] += uk[i] * (mka[i] + (ea[i] - mka[i]) * gk[i])
+    # the least and most probable run after the hazard (the first: NumPy's tie rule), from one set
+    # of rows to the other.  Every value is loaded before the selects, and no select keeps the value
+    # of the array it is stored to: either would become a masked load or store (slow)
+    keep = 1.0 - hazard
+    w_low, w_high, low, high = scratch[_FIND], scratch[_FIND + 1], scratch[_FIND + 2], scratch[_FIND + 3]
+    u0 = u[0]
     for i in range(streams):
-        correction[i, 0] = estimate[0, i]
-        correction[i, 1] = estimate[1, i]
+        v = u0[i] * keep
+        w_low[i] = v
+        w_high[i] = v
+        low[i] = 0.0
+        high[i] = 0.0
+    for k in range(1, slots):
+        src, dst = _FIND + 4 * ((k + 1) % 2), _FIND + 4 * (k % 2)
+        w_low, w_high, low, high = scratch[src], scratch[src + 1], scratch[src + 2], scratch[src + 3]
+        to_w_low, to_w_high, to_low, to_high = scratch[dst], scratch[dst + 1], scratch[dst + 2], scratch[dst + 3]
+        uk = u[k]
+        place = float(k)
+        for i in range(streams):
+            v, v_low, v_high, lo, hi = uk[i] * keep, w_low[i], w_high[i], low[i], high[i]
+            below = v < v_low
+            above = v > v_high
+            to_low[i] = place if below else lo
+            to_high[i] = place if above else hi
+            to_w_low[i] = v if below else v_low
+            to_w_high[i] = v if above else v_high
+        w_low, w_high, low, high = to_w_low, to_w_high, to_low, to_high
+    # every run grown, and the pruning: the least probable's place to a new run, its probability to
+    # the most probable's
     for k in range(slots):
+        place = float(k)
+        uk, wk, nk = u[k], w[k], n[k]
         for i in range(streams):
-            w[k, i] = w[k, i] * keep
-    prune(w, n, m, estimate, hazard, kappa, index, value)
-
-
-@numba.njit(**JIT_OPTIONS)
-def prune(w, n, m, estimate, hazard, kappa, index, value):  # pragma: no cover - compiled
-    """In place: ``w``, ``n`` ``(slots, N)``, ``m`` ``(slots, 2, N)``, ``estimate`` ``(2, N)``
-    (``index``, ``value``: unused scratch, kept for the call's shape).  Per stream, the first
-    least and most probable run (NumPy's tie rule) by selects on scalars, then the merge and the
-    new run."""
-    slots, streams = w.shape
+            v, merged, lo, hi = uk[i] * keep, w_high[i] + w_low[i], low[i], high[i]
+            v = merged if hi == place else v
+            wk[i] = hazard if lo == place else v
+        for i in range(streams):
+            v, lo = nk[i] + 1.0, low[i]
+            nk[i] = kappa if lo == place else v
+        for a in range(2):
+            mka, ea, gk, esta = m[k, a], e[a], grow[k], scratch[_EST + a]
+            for i in range(streams):
+                v, x, lo = mka[i] + (ea[i] - mka[i]) * gk[i], esta[i], low[i]
+                mka[i] = x if lo == place else v
     for i in range(streams):
-        low = 0
-        high = 0
-        w_low = w[0, i]
-        w_high = w_low
-        for k in range(1, slots):  # selects, not branches: the comparisons are unpredictable
-            v = w[k, i]
-            below = v < w_low
-            above = v > w_high
-            low = k if below else low
-            w_low = v if below else w_low
-            high = k if above else high
-            w_high = v if above else w_high
-        w[high, i] = w_high + w_low
-        w[low, i] = hazard
-        n[low, i] = kappa
-        m[low, 0, i] = estimate[0, i]
-        m[low, 1, i] = estimate[1, i]
+        correction[i, 0] = est0[i]
+        correction[i, 1] = est1[i]
+    return True
 
 
 @numba.njit(**JIT_OPTIONS)
-def split_axes(errors, e):  # pragma: no cover - compiled
-    """``e[a, i] = errors[i, a]``: the ``(N, 2)`` errors axis-first, ``(2, N)`` (NumPy's strided copy is slower)."""
-    for i in range(errors.shape[0]):
-        e[0, i] = errors[i, 0]
-        e[1, i] = errors[i, 1]
+def _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, i, kappa):  # pragma: no cover - compiled
+    """Stream ``i``'s runs weighed in log space (the reference's branch): ``u[:, i]`` gets the
+    weights relative to the best predicting run — every run with a sample alike when none
+    predicted this one at all.  Returns their total."""
+    slots = w.shape[0]
+    best = -np.inf
+    for k in range(slots):
+        f = n[k, i] * grow[k, i]
+        d0 = e[0, i] - m[k, 0, i]
+        d1 = e[1, i] - m[k, 1, i]
+        quad = (d0 * d0 * inv_r0[i] + d1 * d1 * inv_r1[i]) * f
+        u[k, i] = -0.5 * quad + math.log(f)
+        best = max(best, u[k, i])
+    total = 0.0
+    for k in range(slots):
+        u[k, i] = w[k, i] * math.exp(u[k, i] - best)
+        total += u[k, i]
+    if not total > 0.0:  # every probable run predicted it hopelessly: keep them alike
+        total = 0.0
+        for k in range(slots):
+            u[k, i] = 1.0 if n[k, i] > kappa else 0.0
+            total += u[k, i]
+    return total

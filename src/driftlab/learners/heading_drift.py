@@ -115,7 +115,8 @@ class HeadingDrift(Heading):
                                        else np.ascontiguousarray(command, dtype=float).reshape(flat),
                                        self.reference_length, self.forgetting, self.clip, float(RATE_UNIT),
                                        state["gain"].reshape(2, streams), state["angle"].reshape(5, streams),
-                                       state["heading"].reshape(3, streams), correction.reshape(flat))
+                                       state["heading"].reshape(3, streams), correction.reshape(flat),
+                                       self._work("split", (4, streams)))
             return
         h = 1.0 / RATE_UNIT
         gain, angle, heading = state["gain"], state["angle"], state["heading"]

@@ -102,74 +102,85 @@ def _cos_sin(x):  # pragma: no cover - compiled
 
 
 @numba.njit(**JIT_OPTIONS)
-def learn_drift(errors, command, length, forgetting, clip, rate_unit, gain, angle, heading,
-                correction):  # pragma: no cover - compiled
+def learn_drift(errors, command, length, forgetting, clip, rate_unit, gain, angle, heading, correction,
+                split):  # pragma: no cover - compiled
     """:class:`~driftlab.learners.heading_drift.HeadingDrift`'s step, in place: ``errors``,
     ``command`` (``(0, 2)``: ``(length, 0)`` for all), ``correction`` ``(N, 2)``; ``gain``
-    ``(2, N)``, ``angle`` ``(5, N)``, ``heading`` ``(3, N)`` (component-first).  In phases, each a
-    loop along the batch over a few arrays (so that it vectorises)."""
+    ``(2, N)``, ``angle`` ``(5, N)``, ``heading`` ``(3, N)`` (component-first); ``split``: a
+    ``(4, N)`` scratch array.  The ``(N, 2)`` inputs are first copied axis-first into ``split``
+    (interleaved loads keep the main loop from vectorising), then one loop does the whole step per
+    stream (:func:`_drift_step`, on scalars: the state is read once and written once), then the
+    correction is interleaved."""
     streams = gain.shape[1]
-    h = 1.0 / rate_unit
-    inv_l2 = 1.0 / (length * length)
     default = command.shape[0] == 0
+    e0, e1, c0, c1 = split[0], split[1], split[2], split[3]
+    for i in range(streams):
+        e0[i] = errors[i, 0]
+        e1[i] = errors[i, 1]
+    if not default:
+        for i in range(streams):
+            c0[i] = command[i, 0]
+            c1[i] = command[i, 1]
+    g0, g1 = gain[0], gain[1]
     a00, a01, a11, b0, b1 = angle[0], angle[1], angle[2], angle[3], angle[4]
     theta, cos_h, sin_h = heading[0], heading[1], heading[2]
-    g0, g1 = gain[0], gain[1]
-    # 1. the normal equations moved to this sample's time (τ → τ − 1 sample)
-    for i in range(streams):
-        b1[i] = b1[i] - h * b0[i]
-        a11[i] = a11[i] + (h * h * a00[i] - 2.0 * h * a01[i])
-        a01[i] = a01[i] - h * a00[i]
-    # 2. the sample against the prediction: its angle off it, its weight, |y| (a loop per kind of command,
-    #    so that the default's |c|² and 1/|c|² are the loop's constants)
-    if default:
+    h = 1.0 / rate_unit
+    inv_l2 = 1.0 / (length * length)
+    if default:  # the default's |c|² and 1/|c|² are the loop's constants
         c2 = length * length
         inv_c2 = 1.0 / (c2 if c2 > 0.0 else 1.0)
         for i in range(streams):
-            _observe(i, length, 0.0, c2, inv_c2, errors, forgetting, clip, inv_l2, gain, angle, heading)
+            (g0[i], g1[i], a00[i], a01[i], a11[i], b0[i], b1[i], theta[i], cos_h[i], sin_h[i],
+             c1[i]) = _drift_step(e0[i], e1[i], length, 0.0, c2, inv_c2, g0[i], g1[i], a00[i], a01[i], a11[i],
+                                  b0[i], b1[i], theta[i], cos_h[i], sin_h[i], h, forgetting, clip, inv_l2)
     else:
         for i in range(streams):
-            cx, cy = command[i, 0], command[i, 1]
+            cx, cy = c0[i], c1[i]
             c2 = cx * cx + cy * cy
             inv_c2 = 1.0 / (c2 if c2 > 0.0 else 1.0)
-            _observe(i, cx, cy, c2, inv_c2, errors, forgetting, clip, inv_l2, gain, angle, heading)
-    for i in range(streams):
-        a01[i] = a01[i] * forgetting
-        a11[i] = a11[i] * forgetting
-        b1[i] = b1[i] * forgetting
-    # 3. the next sample's heading, its rotor turned by the change, the correction
-    for i in range(streams):
-        det = a00[i] * a11[i] - a01[i] * a01[i]
-        inv_det = 1.0 / (det if det > 0.0 else 1.0)
-        level = b0[i] / a00[i] if a00[i] > 0.0 else 0.0
-        fit = (a11[i] * b0[i] - a01[i] * b1[i]) * inv_det + (a00[i] * b1[i] - a01[i] * b0[i]) * inv_det * h
-        theta_next = fit if det > 0.0 else level
-        cos_t, sin_t = _cos_sin(theta_next - theta[i])
-        cos_n = cos_h[i] * cos_t - sin_h[i] * sin_t
-        sin_n = sin_h[i] * cos_t + cos_h[i] * sin_t
-        inv_norm = 1.0 / math.sqrt(cos_n * cos_n + sin_n * sin_n)
-        theta[i] = theta_next
-        cos_h[i] = cos_n * inv_norm
-        sin_h[i] = sin_n * inv_norm
-    for i in range(streams):  # the interleaved (N, 2) stores in a loop of their own: the one above vectorises
+            (g0[i], g1[i], a00[i], a01[i], a11[i], b0[i], b1[i], theta[i], cos_h[i], sin_h[i],
+             c1[i]) = _drift_step(e0[i], e1[i], cx, cy, c2, inv_c2, g0[i], g1[i], a00[i], a01[i], a11[i],
+                                  b0[i], b1[i], theta[i], cos_h[i], sin_h[i], h, forgetting, clip, inv_l2)
+    for i in range(streams):  # the interleaved (N, 2) stores in a loop of their own
         correction[i, 0] = theta[i]
-        correction[i, 1] = (g1[i] / g0[i] if g0[i] > 0.0 else 1.0) - 1.0
+        correction[i, 1] = c1[i]
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
-def _observe(i, cx, cy, c2, inv_c2, errors, forgetting, clip, inv_l2, gain, angle, heading):  # pragma: no cover
-    """Phase 2 of :func:`learn_drift` for stream ``i``, commanded ``c = (cx, cy)``."""
-    g0, g1, a00, b0 = gain[0], gain[1], angle[0], angle[3]
-    theta, cos_h, sin_h = heading[0], heading[1], heading[2]
-    ox, oy = cx - errors[i, 0], cy - errors[i, 1]
+def _drift_step(ex, ey, cx, cy, c2, inv_c2, g0, g1, a00, a01, a11, b0, b1, theta, cos_h, sin_h, h, forgetting,
+                clip, inv_l2):  # pragma: no cover - compiled
+    """One stream's step of :func:`learn_drift` on scalars (no arrays: an inlined function with
+    array arguments gets reference counting in the loop, which keeps it from vectorising).  Returns
+    the new state and the correction's ``k − 1``."""
+    # 1. the normal equations moved to this sample's time (τ → τ − 1 sample)
+    b1 = b1 - h * b0
+    a11 = a11 + (h * h * a00 - 2.0 * h * a01)
+    a01 = a01 - h * a00
+    # 2. the sample against the prediction: its angle off it, its weight, |y|
+    ox, oy = cx - ex, cy - ey
     yx, yy = (ox * cx + oy * cy) * inv_c2, (oy * cx - ox * cy) * inv_c2
-    inv_k = g0[i] / g1[i] if g0[i] > 0.0 and g1[i] > 0.0 else 1.0
-    rx = (yx * cos_h[i] + yy * sin_h[i]) * inv_k
-    ry = (yy * cos_h[i] - yx * sin_h[i]) * inv_k
+    inv_k = g0 / g1 if g0 > 0.0 and g1 > 0.0 else 1.0
+    rx = (yx * cos_h + yy * sin_h) * inv_k
+    ry = (yy * cos_h - yx * sin_h) * inv_k
     size = math.sqrt((rx - 1.0) * (rx - 1.0) + ry * ry)
     weight = c2 * inv_l2 * min(1.0, clip / max(size, 1e-300))
-    observed = theta[i] + atan2(ry, rx)
-    g0[i] = g0[i] * forgetting + weight
-    g1[i] = g1[i] * forgetting + weight * math.sqrt(yx * yx + yy * yy)
-    a00[i] = a00[i] * forgetting + weight
-    b0[i] = b0[i] * forgetting + weight * observed
+    observed = theta + atan2(ry, rx)
+    g0 = g0 * forgetting + weight
+    g1 = g1 * forgetting + weight * math.sqrt(yx * yx + yy * yy)
+    a00 = a00 * forgetting + weight
+    b0 = b0 * forgetting + weight * observed
+    a01 = a01 * forgetting
+    a11 = a11 * forgetting
+    b1 = b1 * forgetting
+    # 3. the next sample's heading, its rotor turned by the change, the correction
+    det = a00 * a11 - a01 * a01
+    inv_det = 1.0 / (det if det > 0.0 else 1.0)
+    level = b0 / a00 if a00 > 0.0 else 0.0
+    fit = (a11 * b0 - a01 * b1) * inv_det + (a00 * b1 - a01 * b0) * inv_det * h
+    theta_next = fit if det > 0.0 else level
+    cos_t, sin_t = _cos_sin(theta_next - theta)
+    cos_n = cos_h * cos_t - sin_h * sin_t
+    sin_n = sin_h * cos_t + cos_h * sin_t
+    inv_norm = 1.0 / math.sqrt(cos_n * cos_n + sin_n * sin_n)
+    k_minus_1 = (g1 / g0 if g0 > 0.0 else 1.0) - 1.0
+    return g0, g1, a00, a01, a11, b0, b1, theta_next, cos_n * inv_norm, sin_n * inv_norm, k_minus_1
