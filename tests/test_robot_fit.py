@@ -157,7 +157,7 @@ def z_scores(target: Moments, simulated: tuple[np.ndarray, np.ndarray]) -> dict[
 
 #: What the shipped fleet achieves on Table 4.3 in expectation (issue 10's bar: 16 of 18 means
 #: inside the simulated 95 % interval, every σ within ±30 %); see the README and the arena report.
-EXPECTED_INSIDE, EXPECTED_SIGMA_OK = 14, 14  # seed 0 gives 15 and 15; seeds 0–4 give 13–15 and 13–15
+EXPECTED_INSIDE, EXPECTED_SIGMA_OK = 15, 14  # seed 0 gives 16 and 15; seeds 0–9 give 14–17 and 12–15
 
 
 def test_the_fleet_reproduces_table_4_3_in_expectation() -> None:

@@ -15,8 +15,8 @@ to reproduce what the thesis reports of them:
 
 The arena dynamics are fitted with ``driftlab fit-sim`` to Tables 6.3, 6.4 and 6.7 and to
 nothing else (:data:`ARENA_FIT`): the command latency and the session-to-session spread of
-the drift rate (shared by every robot), GPR's, PGW's and WBR's heading-controller gains, and
-the carpet's heading noise, its saturation speed and its start kick
+the drift rate (shared by every robot), GPR's, PGW's and WBR's heading-controller gains, GPR's
+and WBR's drift rates, and the carpet's heading noise, its saturation speed and its start kick
 (:data:`~driftlab.robot.params.SURFACES`).  GGY, GWP, OBO and OOP, which those tables do not
 measure, keep their chosen gains.
 
@@ -76,6 +76,28 @@ def _robot(**values: float) -> RobotParams:
 #: the table away); its result with the latency, saturation and kick back at START's values, then
 #: the same command with the tables' medians in the loss (TABLE_STATISTICS), --seed 3,
 #: --max-evals 40, --param carpet.heading_noise_saturation_cm_s=12:20: loss 16.0 → 9.73.
+#: That fleet's seed-0 medians were outside two σ_d bands (Table 6.4: 21 px, below 0.6 × 47;
+#: Table 6.7: 25 px, above 1.6 × 15.5; over seeds 0–4 Table 6.7's too).  GPR's and WBR's drift
+#: rates then joined the fitted set, and the arena dynamics were refitted by hand exploration
+#: (a scripted local random search, five rounds of 24–48 candidates, kept outside the tree): each
+#: candidate simulated, as `reproduce arena` does (whole runs, common random numbers), on the
+#: three tables' 28 cells with seeds 0–4 and scored by the largest |z| of the tables' medians in
+#: units of their bands (fit_sim.TABLE_BANDS), on seed 0 and on the median over the seeds.  The
+#: last round searched GPR.rcs_drift_deg_min=-1.45:-1.15, WBR.rcs_drift_deg_min=1.55:1.85,
+#: GPR.heading_gain_per_s=1.88:2.1, WBR.heading_gain_per_s=2.4:2.68 (WBR keeps a steady heading
+#: error above 5 cm/m, tests/test_robot_fleet.py), carpet.heading_noise_deg_sqrt_s=27:29,
+#: carpet.start_kick_deg=4.8:6 and carpet.heading_noise_saturation_cm_s=19:20.  Kept: the drift
+#: spread and PGW's gain (they also set Table 4.3), and the latency (any value in 0.10–0.166 s acts
+#: after two 15 Hz frames, so the fits above could not tell them apart).  Check:
+#:   driftlab reproduce arena --grid thesis --seed 0 --spread-seeds 4
+#: (medians seed 0 / over seeds 0–4: Table 6.3 499/137/88 % and 499/135/88 %, Table 6.4 439/35/25 %
+#: and 439/54/25 %, Table 6.7 416/20/0 % and 421/20/0 %; seeds 5–9, not searched: 511/101/88 %,
+#: 432/53/12 %, 416/20/0 %).  fit-sim's own loss does not favour it:
+#:   driftlab fit-sim --fleet FLEET.json --seeds 5 --minutes 90 --max-evals 1
+#: (which only evaluates FLEET) gives 10.0 for the previous fleet and 13.6 for this one: its
+#: per-cell z² is capped at 36 and dominated by the few cells where one seed circles a target
+#: for most of its run (WBR's no-calibration Default and IAM here); its tables' medians, averaged
+#: over the seeds, stay within |z| ≤ 1.0 (Table 6.7's σ_d 25 → 21 px, Table 6.4's 66 → 74 px).
 ARENA_FIT = "fit-sim on Tables 6.3, 6.4, 6.7"
 #: Camera frame + tracking + controller + Bluetooth, s (fitted; a spherov2 command takes 60–120 ms).
 COMMAND_LATENCY_S = 0.1621
@@ -96,14 +118,24 @@ FIT_SEED = 0
 #   fit_robot(table_4_3(name), replace(FLEET[name], battery_speed_sag=0.15), FITTED_FLOORS[name],
 #             seed=FIT_SEED, runs_in_objective=1000, objective="expectation")
 # started from the earlier fit with the drift spread fixed at RCS_DRIFT_SD_DEG_MIN;
-# tests/test_robot_fit.py checks Table 4.3 in expectation.
+# tests/test_robot_fit.py checks Table 4.3 in expectation.  YRB's (which no arena table
+# measures) were then refitted by hand exploration (a scripted random search outside the tree,
+# two rounds of 80 and 40 candidates) on the count Table 4.3's bar asks for: over seeds 0–4 of
+# motion_intervals, the published means inside the simulated 95 % interval, then the σ within
+# ±30 %.  The least-squares fit's hinge loss does not count moments, and it stayed at 5–7 of
+# YRB's 8 means; the search put 7 of 8 inside in every seed (6 of 8 σ in four), by making PVC's scatter
+# at 50 cm large enough for the published 11.5 cm mean (the σ at 100 cm, out of reach anyway,
+# moves further off: ×3.0 against ×1.6).  The last round searched rcs_drift_deg_min=-0.6:0,
+# battery_speed_sag=0.15:0.3, pvc.grip_delay_s=0.22:0.45, pvc.slip_sd=0.01:0.035,
+# pvc.start_kick_deg=70:90, mat.grip_delay_s=0.005:0.04, mat.slip_sd=0.01:0.03 and
+# mat.start_kick_deg=15:30.  PGW's (a round of 40 over its three floors) gained nothing.
 FLEET: dict[str, RobotParams] = {
-    "GPR": _robot(speed_gain=1.02, wheel_mismatch=0.030, heading_gain_per_s=1.844,
-                  rcs_drift_deg_min=-1.0, battery_runtime_min=50.0),
+    "GPR": _robot(speed_gain=1.02, wheel_mismatch=0.030, heading_gain_per_s=2.032,
+                  rcs_drift_deg_min=-1.258, battery_runtime_min=50.0),
     "PGW": _robot(speed_gain=0.99, wheel_mismatch=0.002, heading_gain_per_s=2.864,
                   rcs_drift_deg_min=0.2284, battery_runtime_min=55.0, battery_speed_sag=0.1579),
-    "WBR": _robot(speed_gain=0.97, wheel_mismatch=-0.025, heading_gain_per_s=2.236,
-                  rcs_drift_deg_min=0.8, battery_runtime_min=48.0),
+    "WBR": _robot(speed_gain=0.97, wheel_mismatch=-0.025, heading_gain_per_s=2.578,
+                  rcs_drift_deg_min=1.582, battery_runtime_min=48.0),
     "GGY": _robot(speed_gain=1.03, wheel_mismatch=0.020, heading_gain_per_s=2.2,
                   rcs_drift_deg_min=-0.6, battery_runtime_min=42.0),
     "GWP": _robot(speed_gain=1.00, wheel_mismatch=-0.003, heading_gain_per_s=2.0,
@@ -113,7 +145,7 @@ FLEET: dict[str, RobotParams] = {
     "OOP": _robot(speed_gain=1.01, wheel_mismatch=0.010, heading_gain_per_s=2.0,
                   rcs_drift_deg_min=-0.5, battery_runtime_min=8.0),
     "YRB": _robot(speed_gain=1.00, wheel_mismatch=0.012, heading_gain_per_s=2.0,
-                  rcs_drift_deg_min=-0.1529, battery_runtime_min=52.0, battery_speed_sag=0.09859),
+                  rcs_drift_deg_min=-0.435, battery_runtime_min=52.0, battery_speed_sag=0.2486),
 }
 
 #: Each fitted robot's own version of the floors it was measured on (see the fit above).
@@ -124,8 +156,8 @@ FITTED_FLOORS: dict[str, dict[str, Surface]] = {
         "mat": replace(SURFACES["mat"], grip_delay_s=0.01571, slip_sd=0.02723, start_kick_deg=28.02),
     },
     "YRB": {
-        "pvc": replace(SURFACES["pvc"], grip_delay_s=0.1039, slip_sd=0.02365, start_kick_deg=66.6),
-        "mat": replace(SURFACES["mat"], grip_delay_s=0.08153, slip_sd=0.02283, start_kick_deg=13.7),
+        "pvc": replace(SURFACES["pvc"], grip_delay_s=0.3493, slip_sd=0.01375, start_kick_deg=78.65),
+        "mat": replace(SURFACES["mat"], grip_delay_s=0.02843, slip_sd=0.01846, start_kick_deg=24.5),
     },
 }
 

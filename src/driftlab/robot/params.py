@@ -239,8 +239,8 @@ class Surface:
 SURFACES: dict[str, Surface] = {
     "ideal": Surface("ideal", 1.0, stiction_speed_cm_s=2.0, grip_delay_s=0.05, slip_sd=0.02, start_kick_deg=2.0),
     "pvc": Surface("pvc", 0.95, stiction_speed_cm_s=4.0, grip_delay_s=0.10, slip_sd=0.005, start_kick_deg=30.0),
-    "carpet": Surface("carpet", 0.85, stiction_speed_cm_s=8.0, grip_delay_s=0.06, slip_sd=0.02, start_kick_deg=5.666,
-                      heading_noise_deg_sqrt_s=27.85, heading_noise_saturation_cm_s=19.28),
+    "carpet": Surface("carpet", 0.85, stiction_speed_cm_s=8.0, grip_delay_s=0.06, slip_sd=0.02, start_kick_deg=5.758,
+                      heading_noise_deg_sqrt_s=27.75, heading_noise_saturation_cm_s=19.19),
     "mat": Surface("mat", 0.9, stiction_speed_cm_s=6.0, grip_delay_s=0.02, slip_sd=0.03, start_kick_deg=25.0),
 }
 
