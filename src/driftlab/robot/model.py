@@ -309,9 +309,7 @@ class SpheroModel:
 
     def step(self, dt_s: float) -> None:
         """Advance all robots by ``dt_s`` seconds (the seven stages of the module docstring)."""
-        if dt_s != self._kernel.get("checked_dt"):  # (NaN is never equal: always checked)
-            check_number("dt_s", dt_s, low=0.0, low_open=True, unit="s")
-            self._kernel["checked_dt"] = dt_s
+        self._check_dt(dt_s)
         r, f, n = self._robot, self._floor, self._n
         self._wrapped_offset = None
         if self._counter:
@@ -396,6 +394,13 @@ class SpheroModel:
                 k["words"])
         self._time_s += dt_s
 
+    def _check_dt(self, dt_s: float) -> None:
+        """A step length must be a positive number of seconds (checked once per length; NaN is
+        never equal to the last one checked, so it is always checked)."""
+        if dt_s != self._kernel.get("checked_dt"):
+            check_number("dt_s", dt_s, low=0.0, low_open=True, unit="s")
+            self._kernel["checked_dt"] = dt_s
+
     def _kernel_arrays(self, dt_s: float) -> dict[str, np.ndarray]:
         """The kernel's parameter matrices, stream keys and scratch for steps of ``dt_s`` (made
         once, the floor's again after :meth:`set_surfaces`)."""
@@ -420,9 +425,7 @@ class SpheroModel:
         the scalars in and out."""
         if not self._counter:
             return None
-        if dt_s != self._kernel.get("checked_dt"):
-            check_number("dt_s", dt_s, low=0.0, low_open=True, unit="s")
-            self._kernel["checked_dt"] = dt_s
+        self._check_dt(dt_s)
         k = self._kernel_arrays(dt_s)
         return (self._wobbly, self._delayed, self._uniform_latency, k["keys"], k["robot"], k["floor"], k["factors"],
                 self._p, self._psi, self._offset, self._charge, self._alive, self._v, self._command_deg,
