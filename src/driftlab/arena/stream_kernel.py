@@ -4,18 +4,11 @@ stream's packed arrays, updated in place."""
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
+from driftlab.geometry_kernel import length as _length
 from driftlab.kernel import JIT_OPTIONS
-
-
-@numba.njit(**JIT_OPTIONS)
-def _length(x, y):
-    """:func:`driftlab.geometry.length` of ``(x, y)``: ``sqrt(x² + y²)``."""
-    return math.sqrt(x * x + y * y)
 
 
 @numba.njit(**JIT_OPTIONS)

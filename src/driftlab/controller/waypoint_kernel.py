@@ -32,6 +32,8 @@ from driftlab.controller.state import (
     PAIR_ROWS,
     SETTLING,
 )
+from driftlab.geometry_kernel import length as _length
+from driftlab.geometry_kernel import remainder
 from driftlab.kernel import JIT_OPTIONS
 
 _U, _RADIUS, _MIN_SPEED, _MAX_SPEED, _DIS_MAX, _PERIODIC, _RECAL, _ALIGN, _CAL_SPEED, _CAL_TIME, _SETTLE, \
@@ -40,12 +42,6 @@ _PHASE, _TARGET, _SAMPLES, _SAMPLES_SINCE, _PASSES_SINCE, _CALIBRATIONS = range(
 _GAMMA, _START, _LAST_SEEN, _TRAVELLED = range(len(FLOAT_ROWS))
 _ORIGIN, _POSITION, _ANCHOR, _AIM, _COMMAND, _ACC_RES, _ACC_RAW, _ACC_CMD_RAW, _ACC_CMD_RES = range(len(PAIR_ROWS))
 _DEG_PER_RAD = 180.0 / math.pi
-
-
-@numba.njit(**JIT_OPTIONS)
-def _length(x, y):
-    """:func:`driftlab.geometry.length` of ``(x, y)``: ``sqrt(x² + y²)``."""
-    return math.sqrt(x * x + y * y)
 
 
 @numba.njit(**JIT_OPTIONS)
@@ -58,22 +54,6 @@ def _maximum(a, b):
 def _minimum(a, b):
     """``np.minimum`` of two floats (NaN wins)."""
     return a if (a <= b or a != a) else b
-
-
-@numba.njit(**JIT_OPTIONS)
-def remainder(x, b):
-    """``np.remainder(x, b)`` for ``b > 0`` (NumPy's sign rules, ``+0.0`` for a zero result), with
-    ``−b < x < 2b`` — every angle the kernels wrap — done without ``fmod``: there ``fmod(x, b)``
-    is ``x``, or ``x − b`` exactly for ``b <= x < 2b`` (Sterbenz's lemma)."""
-    if 0.0 < x < b:
-        return x
-    if -b < x < 0.0:
-        return x + b
-    if b <= x < 2.0 * b:
-        return x - b
-    if x == 0.0:
-        return 0.0
-    return x % b
 
 
 @numba.njit(**JIT_OPTIONS)

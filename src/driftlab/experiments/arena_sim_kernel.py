@@ -15,14 +15,9 @@ import driftlab.controller.waypoint_kernel as waypoint_kernel
 import driftlab.learners.bank_kernel as bank_kernel
 import driftlab.robot.model_kernel as model_kernel
 from driftlab.controller.state import DRIVING, FLOAT_ROWS, INT_ROWS, PAIR_ROWS
-from driftlab.controller.waypoint_kernel import remainder
+from driftlab.geometry_kernel import length as _length
+from driftlab.geometry_kernel import remainder
 from driftlab.kernel import JIT_OPTIONS
-
-
-@numba.njit(**JIT_OPTIONS)
-def _length(x, y):
-    """:func:`driftlab.geometry.length` of ``(x, y)``: ``sqrt(x² + y²)``."""
-    return math.sqrt(x * x + y * y)
 
 
 @numba.njit(**JIT_OPTIONS)
