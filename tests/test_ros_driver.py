@@ -21,7 +21,7 @@ from driftlab.drivers.tcp_relay import TcpRelayServer
 from driftlab.drivers.virtual_sphero import VirtualSpheroFleet
 from driftlab.robot.fleet import get_floor, get_robot
 from driftlab.robot.model import SpheroModel
-from test_ros_nodes import WAIT_S, Probe, Publisher, _ros, master, wait_for, warnings  # noqa: F401  (fixture)
+from test_ros_nodes import WAIT_S, Probe, Publisher, _ros, master, stop_roslaunch, wait_for, warnings  # noqa: F401
 
 ROBOTS = """
 [[robot]]
@@ -76,7 +76,6 @@ def drives(toy) -> list[tuple[int, int]]:
 
 @pytest.mark.usefixtures("master")
 def test_sphero_launch_drives_the_robot_on_cmd_vel_in_its_robots_file_colour(tmp_path, toys, robots_file):
-    ros = _ros()
     fleet, url = toys
     gpr = fleet.toys[0]
     probe = Probe({"/rosout": "rosgraph_msgs/Log"})
@@ -98,9 +97,10 @@ def test_sphero_launch_drives_the_robot_on_cmd_vel_in_its_robots_file_colour(tmp
             p.wait_published()
             wait_running(launch, lambda: gpr.main_led == (0, 0, 255), "set_color to reach the LED")
     finally:
-        status = ros.launch.stop_process(launch)
-        probe.stop()
-    assert status == 0
+        try:
+            stop_roslaunch(launch, tmp_path / "roslaunch.log")
+        finally:
+            probe.stop()
     assert drives(gpr)[-1][1] == 0  # stopped at shutdown
     wait_for(lambda: not gpr.connected, "the driver to disconnect")
     assert "speed 300 is above 255" in " ".join(warnings(probe, "/sphero_gpr/sphero_driver"))
@@ -109,7 +109,6 @@ def test_sphero_launch_drives_the_robot_on_cmd_vel_in_its_robots_file_colour(tmp
 
 @pytest.mark.usefixtures("master")
 def test_real_launch_connects_every_robot_in_its_colour_and_drives_them(tmp_path, toys, robots_file):
-    ros = _ros()
     fleet, url = toys
     launch = roslaunch(tmp_path, "real.launch", "robots:=[GPR, WBR]", "track:=false", f"robots_file:={robots_file}",
                        f"adapter:={url}", f"model_dir:={tmp_path / 'models'}")
@@ -121,8 +120,7 @@ def test_real_launch_connects_every_robot_in_its_colour_and_drives_them(tmp_path
                        count=None):
             wait_running(launch, lambda: any(speed > 0 for _, speed in drives(fleet.toys[0])), "a roll")
     finally:
-        status = ros.launch.stop_process(launch)
-    assert status == 0
+        stop_roslaunch(launch, tmp_path / "roslaunch.log")
     assert all(drives(toy)[-1][1] == 0 for toy in fleet.toys if drives(toy))  # every robot stopped at the end
     wait_for(lambda: not any(toy.connected for toy in fleet.toys), "the drivers to disconnect")
 

@@ -130,6 +130,22 @@ def wait_for(condition, what: str) -> None:
     assert wait_until(condition, WAIT_S), f"timed out waiting for {what}"
 
 
+#: How long roslaunch gets to stop its nodes after SIGINT: it escalates to SIGTERM after 15 s and
+#: to SIGKILL 2 s later, per node, with three killer threads (roslaunch.pmon), so it always ends
+#: by then.  Whether a node needed more than SIGINT is told by the log (:func:`stop_roslaunch`).
+ROSLAUNCH_STOP_S = 60.0
+
+
+def stop_roslaunch(launch: subprocess.Popen, log_path: Path) -> None:
+    """Ctrl-C roslaunch and check that it ended cleanly, every node on its SIGINT."""
+    ros = _ros()
+    status = ros.launch.stop_process(launch, ROSLAUNCH_STOP_S)
+    log = log_path.read_text(errors="replace")
+    tail = "\n".join(log.splitlines()[-30:])
+    assert status == 0, f"roslaunch ended with status {status}; its log ends:\n{tail}"
+    assert "escalating to SIGTERM" not in log, f"a node did not stop on SIGINT; roslaunch's log ends:\n{tail}"
+
+
 class Publisher:
     """A foreign node publishing each ``(topic, type, fields)`` every 0.1 s, ``count`` times (or,
     with ``count=None``, until it is stopped).
@@ -482,8 +498,10 @@ def test_roslaunch_runs_the_simulated_graph(master, tmp_path):
         wait_for(lambda: len(probe.messages("/sphero_gpr/correction")) >= 3
                        and probe.messages("/sphero_obo/cmd_vel"), "samples and commands")
     finally:
-        assert ros.launch.stop_process(launch) == 0
-        probe.stop()
+        try:
+            stop_roslaunch(launch, tmp_path / "roslaunch.log")
+        finally:
+            probe.stop()
     saved = saved_model(models, "GPR", "carpet")
     assert saved["name"] == "aia" and saved["state"]["count"][0] >= 3
 

@@ -160,7 +160,8 @@ class SpheroCalc:
         valid = np.arange(n) == i
         frame = self.session.step(time_s, positions, valid)
         step = frame.command
-        self._cmd_vel[i].publish(twist_from_command(float(step.heading_deg_cw[i]), float(step.speed[i])))
+        if not self._stopped:  # else the shutdown's stops went out while this frame was computed
+            self._cmd_vel[i].publish(twist_from_command(float(step.heading_deg_cw[i]), float(step.speed[i])))
 
         target = tuple(self.session.controller.targets_px[i])
         if target != self._target[i]:
@@ -175,12 +176,17 @@ class SpheroCalc:
             self._correction_pub[i].publish(vector_msg(stamp, *step.correction_px[i]))
 
     def _stop_robots(self) -> None:
-        """Command every robot to stop, before the node goes down."""
-        with self._lock:
-            self._stopped = True
+        """Command every robot to stop, before the node goes down.
+
+        It does not wait for the lock: a position callback that is busy (numba compiling a
+        kernel on its first call takes seconds on a loaded machine) would hold the stop back.
+        The flag is set first and :meth:`_control` reads it again before it publishes; the stops
+        are sent again after the flush, past a command that had read the flag just before."""
+        self._stopped = True
+        for _ in range(2):
             for publisher in self._cmd_vel:
                 publisher.publish(Twist())
-        time.sleep(STOP_FLUSH_S)
+            time.sleep(STOP_FLUSH_S / 2)
 
 
 def main() -> None:
