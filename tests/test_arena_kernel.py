@@ -248,3 +248,56 @@ def test_the_fused_frame_loop_runs_the_frames_the_frame_by_frame_loop_runs(monke
     np.testing.assert_allclose(a.duration_s, c.duration_s)
     for p, q in zip(a.passes, c.passes):
         np.testing.assert_allclose(p["d_px"], q["d_px"], rtol=1e-9)
+
+
+def test_small_batches_run_the_reference_unless_a_kernel_is_named(monkeypatch):
+    """A step over a few robots (a live drive) runs NumPy: no kernel to load or compile mid-drive;
+    a kernel named by use_kernel (in this thread only) or DRIFTLAB_KERNEL runs at every size."""
+    import threading
+
+    from driftlab.kernel import FUSED_MIN_BATCH, fused
+
+    monkeypatch.delenv("DRIFTLAB_KERNEL", raising=False)
+    assert fused() and fused(FUSED_MIN_BATCH) and not fused(2)
+    seen = []
+    with use_kernel("numba"):
+        assert fused(2)
+        thread = threading.Thread(target=lambda: seen.append(fused(2)))
+        thread.start()
+        thread.join()
+    assert seen == [False] and not fused(2)
+    monkeypatch.setenv("DRIFTLAB_KERNEL", "numba")
+    assert fused(2)
+    monkeypatch.setenv("DRIFTLAB_KERNEL", "numpy")
+    assert not fused() and not fused(10**6)
+
+
+def test_a_live_session_of_a_few_robots_loads_no_kernel():
+    import os
+    import subprocess
+    import sys
+
+    script = ("import sys, numpy as np\n"
+              "from driftlab.arena.trajectory import default_trajectory\n"
+              "from driftlab.controller import ControllerParams\n"
+              "from driftlab.learners import make_learner\n"
+              "from driftlab.learners.bank import LearnerBank\n"
+              "from driftlab.session import Session\n"
+              "n = 3\n"
+              "bank = LearnerBank([make_learner('aia')], np.zeros(n, int))\n"
+              "s = Session(ControllerParams(), default_trajectory(), bank, n)\n"
+              "start = np.array(default_trajectory().m1_px, float) + np.arange(n)[:, None]\n"
+              "steps = [s.step(k / 15, start + [3.0 * k, 0.0], None) for k in range(300)]\n"
+              "samples = sum(int(step.command.sampled.sum()) for step in steps)\n"
+              "print(samples, ','.join(sorted(m.rpartition('.')[2] for m in sys.modules if m.endswith('_kernel'))))\n")
+
+    def run(**kernel: str) -> tuple[int, str]:
+        env = {k: v for k, v in os.environ.items() if k != "DRIFTLAB_KERNEL"} | kernel
+        out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=True)
+        samples, _, modules = out.stdout.strip().partition(" ")
+        return int(samples), modules
+
+    samples, modules = run()
+    assert samples > 0 and modules == ""  # the learners were fed, by the NumPy reference
+    samples_named, modules = run(DRIFTLAB_KERNEL="numba")  # the same samples, by the kernels
+    assert samples_named == samples and {"bank_kernel", "stream_kernel", "waypoint_kernel"} <= set(modules.split(","))

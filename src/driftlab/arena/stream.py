@@ -84,7 +84,7 @@ class PassStream:
 
     def update(self, time_s: float, positions_px: np.ndarray, valid: np.ndarray | None = None) -> CompletedPasses:
         """Take one frame; return the passes it completes."""
-        if fused():
+        if fused(len(self._last_p)):
             return self._update_fused(time_s, positions_px, valid)
         p = np.asarray(positions_px, dtype=float)
         ok = np.isfinite(p).all(axis=1) if valid is None else np.asarray(valid, bool) & np.isfinite(p).all(axis=1)

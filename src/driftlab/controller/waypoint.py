@@ -272,7 +272,7 @@ class Controller:
         complete the samples and feed the learner, and move on to the next target; then compute
         every robot's command.
         """
-        if fused():
+        if fused(self.n):
             return self._update_fused(time_s, positions_px, valid)
         seen, lost = self._observe(time_s, positions_px, valid)
         calibrated = self._calibrate(time_s, seen)

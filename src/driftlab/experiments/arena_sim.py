@@ -42,7 +42,7 @@ from driftlab.controller.waypoint import DRIVING
 from driftlab.errors import DriftlabError
 from driftlab.experiments.run_streams import RunStreams, run_entropy
 from driftlab.geometry import length
-from driftlab.kernel import fused
+from driftlab.kernel import at_every_size, fused
 from driftlab.learners import make_learner
 from driftlab.learners.bank import LearnerBank
 from driftlab.robot.fleet import DEFAULT_FLEET, Fleet
@@ -105,6 +105,7 @@ class ArenaResult:
     orbit_s: np.ndarray | None = None
 
 
+@at_every_size
 def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: float = 15.0,
                    max_minutes: float = 90.0, trajectory: Trajectory | None = None,
                    camera: CameraModel | None = None,

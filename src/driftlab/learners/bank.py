@@ -123,7 +123,7 @@ class LearnerBank:
         errors = np.asarray(errors, dtype=float)
         mask = None if mask is None else np.asarray(mask, bool)
         command = None if command is None else np.asarray(command, dtype=float)
-        fast = mask is not None and errors.shape == (len(self.group), 2) and fused()
+        fast = mask is not None and errors.shape == (len(self.group), 2) and fused(len(self.group))
         for learner, members, kind in zip(self.learners, self._members, self._fused_kinds):
             if fast and kind is not None and learner.batch_shape == (len(members),):
                 _learn_fused(kind, learner, members, errors, mask)
