@@ -301,3 +301,50 @@ def test_a_live_session_of_a_few_robots_loads_no_kernel():
     assert samples > 0 and modules == ""  # the learners were fed, by the NumPy reference
     samples_named, modules = run(DRIFTLAB_KERNEL="numba")  # the same samples, by the kernels
     assert samples_named == samples and {"bank_kernel", "stream_kernel", "waypoint_kernel"} <= set(modules.split(","))
+
+
+def test_the_written_out_atan2_is_the_kernels_to_the_bit_and_libms_to_two_ulp():
+    import numba
+
+    from driftlab.geometry import atan2
+    from driftlab.geometry_kernel import atan2 as fused_atan2
+
+    @numba.njit
+    def fused(y, x, out):
+        for i in range(y.shape[0]):
+            out[i] = fused_atan2(y[i], x[i])
+
+    rng = np.random.default_rng(7)
+    special = np.array([0.0, -0.0, 1.0, -1.0, 3.0, -3.0, 1e-300, -1e300, np.nan])
+    sx, sy = (a.ravel() for a in np.meshgrid(special, special))
+    scale = 10.0 ** rng.uniform(-6, 6, (2, 200_000))
+    x = np.concatenate([rng.normal(size=200_000) * scale[0], sx, np.linspace(-1, 1, 2001)])
+    y = np.concatenate([rng.normal(size=200_000) * scale[1], sy, np.linspace(1, -1, 2001)])  # (|y| = |x| too)
+    got, want, numpy = np.empty_like(x), np.arctan2(y, x), atan2(y, x)
+    fused(y, x, got)
+    assert np.array_equal(got.view(np.int64), numpy.view(np.int64))  # NaN where an argument is NaN, signed zeros
+    assert np.all(np.abs(numpy - want) <= 2 * np.spacing(np.abs(want)), where=~np.isnan(want))
+    nan = np.isnan(want)
+    assert np.array_equal(np.isnan(numpy), nan) and np.array_equal(np.signbit(numpy[~nan]), np.signbit(want[~nan]))
+
+
+def test_the_kernels_radius_test_is_the_square_roots_on_the_edge():
+    import numba
+
+    from driftlab.geometry_kernel import length, within
+
+    @numba.njit
+    def both(x, y, r, fast, slow):
+        for i in range(x.shape[0]):
+            fast[i] = within(x[i], y[i], r[i])
+            slow[i] = length(x[i], y[i]) <= r[i]
+
+    rng = np.random.default_rng(8)
+    r = np.concatenate([rng.uniform(0, 200, 300_000), rng.choice([0.0, -1.0, np.nan, np.inf, 50.0], 20_000)])
+    angle = rng.uniform(0, 2 * np.pi, r.size)
+    size = np.where(np.isfinite(r), r, 10.0) * (1 + rng.integers(-30, 30, r.size) * 2.0**-52)  # the edge, ulps apart
+    x, y = size * np.cos(angle), size * np.sin(angle)
+    x[::97] = np.nan
+    fast, slow = np.empty(r.size, bool), np.empty(r.size, bool)
+    both(x, y, r, fast, slow)
+    assert np.array_equal(fast, slow) and 0.3 < fast.mean() < 0.7

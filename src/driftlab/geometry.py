@@ -36,6 +36,40 @@ def length(v: np.ndarray) -> np.ndarray:
     return np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1])
 
 
+#: Cephes' arctangent (S. L. Moshier, *Cephes Math Library*, ``atan.c``): the coefficients of its
+#: rational approximation ``atan(u) ≈ u + u·z·P(z)/Q(z)``, ``z = u²``, and ``π/2 − float(π/2)``.
+ATAN_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+          -1.228866684490136173410e2, -6.485021904942025371773e1)
+ATAN_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+          4.853903996359136964868e2, 1.945506571482613964425e2)
+ATAN_MOREBITS = 6.123233995736765886130e-17
+
+
+def atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``atan2(y, x)`` in (−π, π], written out (``docs/decisions.md`` decision 30): Cephes'
+    arctangent of ``t = min(|x|, |y|) / max(|x|, |y|) ≤ 1`` (for ``t > 0.66`` that of
+    ``(t − 1)/(t + 1)`` plus π/4), then the octant: ``π/2 − a`` where ``|y| > |x|``, ``π − a``
+    where ``x < 0`` (or −0), the sign of ``y``; NaN where ``x`` or ``y`` is.  Within a couple of units in
+    the last place of libm's ``atan2`` (NumPy's ``arctan2``); the fused kernels compute the same
+    operations (:func:`driftlab.geometry_kernel.atan2`), inlined instead of a libm call, so the
+    two agree to the bit.  For finite ``x``, ``y``."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ax, ay = np.abs(x), np.abs(y)
+    steep = ay > ax
+    num, den = np.where(steep, ax, ay), np.where(steep, ay, ax)
+    t = np.divide(num, den, out=np.zeros(np.broadcast(num, den).shape), where=den > 0.0)
+    big = t > 0.66
+    u = np.where(big, (t - 1.0) / (t + 1.0), t)
+    z = u * u
+    p = (((ATAN_P[0] * z + ATAN_P[1]) * z + ATAN_P[2]) * z + ATAN_P[3]) * z + ATAN_P[4]
+    q = ((((z + ATAN_Q[0]) * z + ATAN_Q[1]) * z + ATAN_Q[2]) * z + ATAN_Q[3]) * z + ATAN_Q[4]
+    r = u * (z * p / q) + u
+    a = np.where(big, np.pi / 4 + (r + 0.5 * ATAN_MOREBITS), r)  # atan(t)
+    a = np.where(steep, np.pi / 2 + ATAN_MOREBITS - a, a)
+    a = np.where(np.signbit(x), np.pi - a, a)  # (x = −0 as libm: π for y = ±0)
+    return np.where(np.isnan(x) | np.isnan(y), x + y, np.copysign(a, y))
+
+
 def direction(v: np.ndarray) -> np.ndarray:
     """:func:`unit` with :func:`length`: ``v / |v|``, zero (or NaN) vectors give (1, 0)."""
     return _divide(v, length(v))

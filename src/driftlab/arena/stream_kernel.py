@@ -8,6 +8,7 @@ import numba
 import numpy as np
 
 from driftlab.geometry_kernel import length as _length
+from driftlab.geometry_kernel import within
 from driftlab.kernel import JIT_OPTIONS
 
 
@@ -37,9 +38,9 @@ def update_passes(time_s, p, valid, radius, m, max_speed_px_s, jump_margin_px, i
         if ok:
             last_p[i, 0], last_p[i, 1] = p[i, 0], p[i, 1]
             last_t[i] = time_s
-            if _length(p[i, 0] - m[0, 0], p[i, 1] - m[0, 1]) <= radius[i]:
+            if within(p[i, 0] - m[0, 0], p[i, 1] - m[0, 1], radius[i]):
                 region = 1
-            elif _length(p[i, 0] - m[1, 0], p[i, 1] - m[1, 1]) <= radius[i]:
+            elif within(p[i, 0] - m[1, 0], p[i, 1] - m[1, 1], radius[i]):
                 region = 2
         if region > 0:
             if region_of[i] > 0 and region != region_of[i]:  # a pass completed

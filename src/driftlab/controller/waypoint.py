@@ -79,7 +79,7 @@ from driftlab.controller.state import (  # noqa: F401 (re-exported: driftlab.con
     SETTLING,
 )
 from driftlab.errors import DriftlabError
-from driftlab.geometry import direction, from_path_frame, length, to_path_frame
+from driftlab.geometry import atan2, direction, from_path_frame, length, to_path_frame
 from driftlab.kernel import fused
 from driftlab.learners.bank import LearnerBank
 from driftlab.sphero import SPEED_MAX
@@ -452,7 +452,7 @@ class Controller:
         # target; learned from glitches (tracking jumps, a lagging link), it is capped there.
         mu = mu * np.minimum(1.0, u / np.maximum(length(mu)[:, None], 1e-12))
         forward = u * aim + mu
-        theta = np.arctan2(forward[:, 1], forward[:, 0])
+        theta = atan2(forward[:, 1], forward[:, 0])
         heading = command_heading_deg_cw(theta, self.gamma_rad)
         speed = np.minimum(speed_law(length(to_target), prm.min_speed, prm.max_speed, prm.dis_max_px), prm.max_speed)
         drive_now = self.phase == DRIVING

@@ -32,8 +32,8 @@ from driftlab.controller.state import (
     PAIR_ROWS,
     SETTLING,
 )
+from driftlab.geometry_kernel import atan2, remainder, within
 from driftlab.geometry_kernel import length as _length
-from driftlab.geometry_kernel import remainder
 from driftlab.kernel import JIT_OPTIONS
 
 _U, _RADIUS, _MIN_SPEED, _MAX_SPEED, _DIS_MAX, _PERIODIC, _RECAL, _ALIGN, _CAL_SPEED, _CAL_TIME, _SETTLE, \
@@ -193,7 +193,7 @@ def observe_to_targets(time_s, pos, valid, prm, code, targets, ints, floats, pai
                 command[i, 0], command[i, 1] = u * 1.0, u * 0.0
             # _advance_targets
             t = ints[_TARGET, i]
-            if _length(targets[t, 0] - p0, targets[t, 1] - p1) <= prm[_RADIUS, c]:
+            if within(targets[t, 0] - p0, targets[t, 1] - p1, prm[_RADIUS, c]):
                 t = (t + 1) % n_targets
                 ints[_TARGET, i] = t
                 if prm[_PERIODIC, c] != 0.0 and t == 0 and ints[_PASSES_SINCE, i] >= prm[_RECAL, c]:
@@ -219,15 +219,27 @@ def roll_commands(prm, code, targets, ints, floats, pairs, correction, transform
     n = ints.shape[1]
     heading = np.empty(n)
     speed = np.empty(n)
+    # The direction to the target and its distance first, and the headings' angles last, in loops
+    # of their own (they vectorise): in the loop of the rest they were chains too long to overlap.
+    aim = np.empty((3, n))
+    forward = np.zeros((2, n))
+    position = pairs[_POSITION]
+    target = ints[_TARGET]
+    for i in range(n):
+        t = target[i]
+        aim[0, i] = targets[t, 0] - position[i, 0]
+        aim[1, i] = targets[t, 1] - position[i, 1]
+    for i in range(n):
+        v0, v1 = aim[0, i], aim[1, i]
+        distance = _length(v0, v1)
+        aim[2, i] = distance
+        aim[0, i], aim[1, i] = (v0 / distance, v1 / distance) if distance > 0 else (1.0, 0.0)
     for i in range(n):
         c = code[i]
         p0, p1 = pairs[_POSITION, i, 0], pairs[_POSITION, i, 1]
         phase = ints[_PHASE, i]
         if phase == DRIVING:
-            t = ints[_TARGET, i]
-            v0, v1 = targets[t, 0] - p0, targets[t, 1] - p1
-            distance = _length(v0, v1)
-            a0, a1 = (v0 / distance, v1 / distance) if distance > 0 else (1.0, 0.0)
+            a0, a1, distance = aim[0, i], aim[1, i], aim[2, i]
             w0, w1 = correction[i, 0], correction[i, 1]
             if path:
                 mu0, mu1 = w0 * a0 - w1 * a1, w0 * a1 + w1 * a0
@@ -236,9 +248,8 @@ def roll_commands(prm, code, targets, ints, floats, pairs, correction, transform
             u = prm[_U, c]
             if transform and streams[i]:
                 mu0, mu1 = transformed[i, 0] - u * a0, transformed[i, 1] - u * a1
-            size = _length(mu0, mu1)
-            if size > u:  # the cap; below it min(1, u / max(|μ|, 1e-12)) is exactly 1
-                cap = _minimum(1.0, u / _maximum(size, 1e-12))
+            if not within(mu0, mu1, u):  # the cap; below it min(1, u / max(|μ|, 1e-12)) is exactly 1
+                cap = _minimum(1.0, u / _maximum(_length(mu0, mu1), 1e-12))
                 mu0, mu1 = mu0 * cap, mu1 * cap
             f0, f1 = u * a0 + mu0, u * a1 + mu1
             # speed_law(distance), clamped to max_speed
@@ -251,11 +262,15 @@ def roll_commands(prm, code, targets, ints, floats, pairs, correction, transform
             pairs[_AIM, i, 0], pairs[_AIM, i, 1] = a0, a1
             size = _length(f0, f1)
             pairs[_COMMAND, i, 0], pairs[_COMMAND, i, 1] = (f0 / size, f1 / size) if size > 0 else (1.0, 0.0)
-            heading[i] = remainder((math.atan2(f1, f0) - floats[_GAMMA, i]) * _DEG_PER_RAD, 360.0)
+            forward[0, i], forward[1, i] = f0, f1
             speed[i] = _minimum(law, max_speed)
         else:  # RCS 0 throughout the calibration
-            heading[i] = 0.0
             speed[i] = prm[_CAL_SPEED, c] if phase == CALIBRATING else 0.0
         if lost[i] or not (np.isfinite(p0) and np.isfinite(p1)):
             speed[i] = 0.0
+    gamma = floats[_GAMMA]
+    for i in range(n):
+        heading[i] = (atan2(forward[1, i], forward[0, i]) - gamma[i]) * _DEG_PER_RAD
+    for i in range(n):
+        heading[i] = remainder(heading[i], 360.0) if ints[_PHASE, i] == DRIVING else 0.0
     return heading, speed

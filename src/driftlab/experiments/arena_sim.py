@@ -41,7 +41,7 @@ from driftlab.controller import ControllerParams
 from driftlab.controller.waypoint import DRIVING
 from driftlab.errors import DriftlabError
 from driftlab.experiments.run_streams import RunStreams, run_entropy
-from driftlab.geometry import length
+from driftlab.geometry import atan2, length
 from driftlab.kernel import at_every_size, fused
 from driftlab.learners import make_learner
 from driftlab.learners.bank import LearnerBank
@@ -417,7 +417,7 @@ def _tally(dt: float, observed: np.ndarray, valid: np.ndarray, ended: np.ndarray
         np.add.at(heat, (np.flatnonzero(inside), cell[inside, 1], cell[inside, 0]), 1)
     # orbiting: the bearing to the target turning round while the robot is near it
     to_target = controller.targets_px - controller.positions_px
-    bearing = np.arctan2(to_target[:, 1], to_target[:, 0])
+    bearing = atan2(to_target[:, 1], to_target[:, 0])
     near = (length(to_target) <= ORBIT_NEAR_PX) & (controller.phase == DRIVING)
     same = near & (controller.target_index == orbit.last_target) & np.isfinite(orbit.last_bearing)
     step = (bearing - np.where(same, orbit.last_bearing, bearing) + np.pi) % (2 * np.pi) - np.pi

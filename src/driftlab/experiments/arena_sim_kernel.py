@@ -15,8 +15,7 @@ import driftlab.controller.waypoint_kernel as waypoint_kernel
 import driftlab.learners.bank_kernel as bank_kernel
 import driftlab.robot.model_kernel as model_kernel
 from driftlab.controller.state import DRIVING, FLOAT_ROWS, INT_ROWS, PAIR_ROWS
-from driftlab.geometry_kernel import length as _length
-from driftlab.geometry_kernel import remainder
+from driftlab.geometry_kernel import atan2, remainder, within
 from driftlab.kernel import JIT_OPTIONS
 
 
@@ -29,6 +28,13 @@ def tally(dt, observed, valid, ended, cells, rows, cols, cell_px, targets, targe
     run's current cell and the frames counted in it not yet added (:func:`flush_heat` adds the rest)."""
     n = observed.shape[0]
     new = np.empty(n, np.int64)
+    to_target = np.empty((3, n))  # the vector to the target and its bearing, in loops of their own (they vectorise)
+    for i in range(n):
+        t = target_index[i]
+        to_target[0, i] = targets[t, 0] - positions[i, 0]
+        to_target[1, i] = targets[t, 1] - positions[i, 1]
+    for i in range(n):
+        to_target[2, i] = atan2(to_target[1, i], to_target[0, i])
     k = 0
     for i in range(n):
         if calibrations[i] > calibrated[i] and not ended[i]:
@@ -46,9 +52,8 @@ def tally(dt, observed, valid, ended, cells, rows, cols, cell_px, targets, targe
                         cells[i, heat_run[0, i]] += heat_run[1, i]
                     heat_run[0, i], heat_run[1, i] = cell, 1
         t = target_index[i]
-        v0, v1 = targets[t, 0] - positions[i, 0], targets[t, 1] - positions[i, 1]
-        if _length(v0, v1) <= near_px and phase[i] == DRIVING:
-            bearing = math.atan2(v1, v0)
+        if phase[i] == DRIVING and within(to_target[0, i], to_target[1, i], near_px):
+            bearing = to_target[2, i]
             if t == last_target[i] and np.isfinite(last_bearing[i]):
                 turned[i] = turned[i] + abs(remainder(bearing - last_bearing[i] + math.pi, 2 * math.pi) - math.pi)
             else:

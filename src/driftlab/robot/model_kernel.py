@@ -1,13 +1,14 @@
 """The simulated Sphero's per-frame step and roll, fused (numba); the NumPy reference is
 :class:`driftlab.robot.model.SpheroModel` (its module docstring has the maths).
 
-One loop over the robots does the seven stages of a step with the random numbers computed in
-place from the counter-based streams (:mod:`driftlab.noise.counter_kernel`): stream keys per
-site and robot, the frame, the column — the numbers the reference draws from
-:class:`~driftlab.experiments.run_streams.RunStreams`, whether or not the robot needs them
-this frame.  Every expression is the reference's, in the same order, so the two agree to the
-last bit except where ``exp``/``log``/``sin``/``cos`` differ in the last bit between NumPy and
-libm.
+A few loops over the robots do the seven stages of a step (each loop short enough for the
+core to overlap robots; the heading's wrap and the midpoint's cosine, in loops of their own,
+vectorise), with the random numbers computed in place from the counter-based streams
+(:mod:`driftlab.noise.counter_kernel`): stream keys per site and robot, the frame, the column —
+the numbers the reference draws from :class:`~driftlab.experiments.run_streams.RunStreams`,
+whether or not the robot needs them this frame.  Every expression is the reference's, in the
+same order, so the two agree to the last bit except where ``exp``/``log``/``sin``/``cos`` differ
+in the last bit between NumPy and libm.
 """
 
 from __future__ import annotations
@@ -115,14 +116,22 @@ def step(dt, frame, wobbly, keys, robot, floor, factors, p, psi, offset, charge,
         words[3, i] = nasam(keys[_S_POSITION, i] ^ c0)
     for i in range(n):
         words[4, i] = nasam(keys[_S_POSITION, i] ^ c1)
-    for i in range(n):
-        # 1. battery
-        idle = robot[_IDLE, i]
+    # The stages in loops of a few each, through per-robot scratch rows: one loop over every
+    # stage was a chain of divisions and polynomials too long for the core to overlap robots.
+    scratch = np.empty((4, n))
+    fades, errors, sines, distances = scratch[0], scratch[1], scratch[2], scratch[3]
+    idle_draw, runtime_min, fade_fraction = robot[_IDLE], robot[_RUNTIME], robot[_FADE]
+    for i in range(n):  # 1. battery
+        idle = idle_draw[i]
         draw = idle + (1.0 - idle) * command_speed[i] / SPEED_MAX
-        charge[i] = max(charge[i] - draw * dt / (60.0 * robot[_RUNTIME, i]), 0.0)
-        live = alive[i] and charge[i] > 0
-        alive[i] = live
-        fade = min(charge[i] / robot[_FADE, i], 1.0)
+        charge[i] = max(charge[i] - draw * dt / (60.0 * runtime_min[i]), 0.0)
+    for i in range(n):
+        alive[i] = alive[i] and charge[i] > 0
+    for i in range(n):
+        fades[i] = min(charge[i] / fade_fraction[i], 1.0)
+    for i in range(n):
+        live = alive[i]
+        fade = fades[i]
 
         # 2. target ground speed (the battery's sag)
         cm_s_per_unit = CM_S_PER_SPEED_UNIT * robot[_GAIN, i] * floor[_SPEED_FACTOR, i] * (
@@ -159,32 +168,37 @@ def step(dt, frame, wobbly, keys, robot, floor, factors, p, psi, offset, charge,
         slip = factors[_RHO, i] * slip_state[i] + factors[_INNOVATION, i] * normal_of(words[0, i])
         slip_state[i] = slip
         ground_fraction = max(1.0 - floor[_SLIP_SD, i] * slip, 0.0)
-        ds = (0.5 * (v_old + v_new) * rolling if live else 0.0) * ground_fraction
+        distances[i] = (0.5 * (v_old + v_new) * rolling if live else 0.0) * ground_fraction
 
         # 5. RCS drift
         offset[i] += (factors[_DRIFT, i] + factors[_WALK, i] * normal_of(words[1, i])) * _RAD
 
-        # 6. heading
-        error_deg = mod360(command_deg[i] - (psi[i] - offset[i]) * _DEG + 180.0) - 180.0
-        error_rad = error_deg * _RAD
+    # 6. heading
+    for i in range(n):
+        errors[i] = (mod360(command_deg[i] - (psi[i] - offset[i]) * _DEG + 180.0) - 180.0) * _RAD
+    for i in range(n):
+        ds = distances[i]
         max_turn = factors[_MAX_TURN, i]
-        turn = min(max(error_rad * factors[_TURN_GAIN, i], -max_turn), max_turn)
-        dpsi = (turn if live else 0.0) - robot[_MISMATCH, i] / robot[_TRACK, i] * ds
+        turn = min(max(errors[i] * factors[_TURN_GAIN, i], -max_turn), max_turn)
+        dpsi = (turn if alive[i] else 0.0) - robot[_MISMATCH, i] / robot[_TRACK, i] * ds
         if wobbly and ds > 0:  # (at rest the reference adds 0·Z)
             ground = max(ds / dt, 1e-9)
             ratio = HEADING_NOISE_SPEED_CM_S / ground
             cap = (HEADING_NOISE_SPEED_CM_S / floor[_SATURATION, i]) ** 2
             scale = min(ratio * ratio, cap)
             dpsi += (floor[_HEADING_NOISE, i] * _RAD) * scale * sqrt_dt * normal_of(words[2, i])
-
-        # 7. position
-        if ds != 0.0:  # (at rest the reference adds 0·cos + 0·Z)
-            mid = psi[i] + 0.5 * dpsi
-            sd = robot[_POS_NOISE, i] * math.sqrt(ds / 100.0)
-            cos_mid, sin_mid = cos_sin(mid)
-            p[i, 0] += ds * cos_mid + sd * normal_of(words[3, i])
-            p[i, 1] += ds * sin_mid + sd * normal_of(words[4, i])
+        errors[i] = psi[i] + 0.5 * dpsi  # (now the midpoint heading)
         psi[i] += dpsi
+
+    # 7. position
+    for i in range(n):
+        errors[i], sines[i] = cos_sin(errors[i])  # (now the midpoint's cosine)
+    for i in range(n):
+        ds = distances[i]
+        if ds != 0.0:  # (at rest the reference adds 0·cos + 0·Z)
+            sd = robot[_POS_NOISE, i] * math.sqrt(ds / 100.0)
+            p[i, 0] += ds * errors[i] + sd * normal_of(words[3, i])
+            p[i, 1] += ds * sines[i] + sd * normal_of(words[4, i])
 
 
 @_jit
