@@ -24,6 +24,8 @@ BAD_PARAMS: dict[str, list[dict[str, Any]]] = {
     "kalman": [{"noise_sd": 0.0}, {"noise_sd": "x"}, {"drift_sd": -1.0}, {"initial_sd": 1.0},
                {"jump_probability": 0.0}, {"jump_probability": 0.9}, {"jump_sd": 0.0},
                {"jump_persistence": 1.0}, {"jump_persistence": 0.0001}, {"memory": 1}, {"memory": 2.5}],
+    "kalman-ar1": [{"drift_ratio": -0.1}, {"correlation": 1.0}, {"correlation": -0.2}, {"max_correlation": 1.0},
+                   {"memory": 1}, {"memory": 2.5}, {"shrink": -0.5}],
     "huber": [{"clip": 0.0}, {"noise_sd": -1.0}, {"memory": 1}],
     "cusum": [{"drift": -0.5}, {"threshold": 0.0}, {"min_samples": 0}, {"noise_sd": 0.0}, {"memory": True}],
     "bocpd": [{"hazard": 0.0}, {"hazard": 1.0}, {"slots": 1}, {"prior_sd": 0.0}, {"noise_sd": float("nan")}],
@@ -35,7 +37,8 @@ BAD_PARAMS: dict[str, list[dict[str, Any]]] = {
 }
 #: Unknown parameters: refused by make_learner with a DriftlabError.
 UNKNOWN_PARAMS = {"default": {"alpha": 0.5}, "atc": {"alpha": 0.1}, "aia": {"training_size": 3},
-                  "iam": {"training_size": 3}, "kalman": {"alpha": 0.1}, "huber": {"hazard": 0.1},
+                  "iam": {"training_size": 3}, "kalman": {"alpha": 0.1}, "kalman-ar1": {"noise_sd": 1.0},
+                  "huber": {"hazard": 0.1},
                   "cusum": {"alpha": 0.1}, "bocpd": {"threshold": 5.0}, "heading": {"alpha": 0.1},
                   "heading-drift": {"alpha": 0.1},
                   "memory": {"alpha": 0.1}}
@@ -81,7 +84,7 @@ def test_a_class_is_checked_with_the_parameters_given():
 
 
 def test_unknown_learner_names_the_choices():
-    names = "aia, atc, bocpd, cusum, default, heading, heading-drift, huber, iam, kalman, memory"
+    names = "aia, atc, bocpd, cusum, default, heading, heading-drift, huber, iam, kalman, kalman-ar1, memory"
     with pytest.raises(DriftlabError, match=f"unknown learner 'xyz'.*{names}"):
         make_learner("xyz")
 

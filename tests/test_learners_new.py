@@ -12,7 +12,18 @@ import numpy as np
 import pytest
 
 from driftlab.errors import DriftlabError
-from driftlab.learners import ATC, BOCPD, IAM, Cusum, Heading, HeadingDrift, Huber, Kalman, make_learner
+from driftlab.learners import (
+    ATC,
+    BOCPD,
+    IAM,
+    Cusum,
+    Heading,
+    HeadingDrift,
+    Huber,
+    Kalman,
+    KalmanAR1,
+    make_learner,
+)
 from driftlab.learners.checks import check_learner
 
 # -- the contract, in the configurations the registry's defaults do not reach ---------------------
@@ -25,6 +36,8 @@ from driftlab.learners.checks import check_learner
     Cusum(threshold=1.5), Cusum(noise_sd=1.0, threshold=1.0, min_samples=3), BOCPD(slots=2), BOCPD(slots=8),
     BOCPD(noise_sd=0.5),
     Heading(forgetting=1.0), Heading(reference_length=20.0),
+    KalmanAR1(correlation=0.5), KalmanAR1(drift_ratio=0.0), KalmanAR1(memory=3, max_correlation=0.5),
+    KalmanAR1(shrink=0.25), KalmanAR1(shrink=1.0, correlation=0.5),
 ], ids=repr)
 def test_new_learner_keeps_the_contract(learner):
     check_learner(learner)
@@ -327,9 +340,11 @@ def _kernel_runs(make, errors, masks):
 
 @pytest.mark.parametrize("make", [Kalman, Huber, lambda: Kalman(noise_sd=1.5), BOCPD, lambda: BOCPD(slots=6),
                                   lambda: BOCPD(noise_sd=1.5), Cusum, lambda: Cusum(noise_sd=1.5, threshold=3.0),
-                                  lambda: Cusum(min_samples=4)],
+                                  lambda: Cusum(min_samples=4), KalmanAR1, lambda: KalmanAR1(correlation=0.6),
+                                  lambda: KalmanAR1(shrink=0.25), lambda: KalmanAR1(shrink=1.0, correlation=0.6)],
                          ids=["kalman", "huber", "kalman-known-noise", "bocpd", "bocpd-6", "bocpd-known-noise", "cusum",
-                              "cusum-known-noise", "cusum-min-samples"])
+                              "cusum-known-noise", "cusum-min-samples", "kalman-ar1", "kalman-ar1-known-correlation",
+                              "kalman-ar1-shrink", "kalman-ar1-shrink-known-correlation"])
 def test_the_fused_kernels_give_the_numpy_references_results(make, small_batches_fused):
     """Past the warm-ups (where the kernels run), through steps, a wild sample, a sample 10⁶ off
     (BOCPD's log space) and streams out of step after masked updates: the same corrections."""
@@ -498,3 +513,71 @@ def test_a_cusum_alarm_on_a_masked_step_starts_a_new_segment():
     assert alone.changes.tolist() == [[1, 1]] and masked.changes[mask].tolist() == [[1, 1]] * 4
     np.testing.assert_allclose(masked.correction[mask], np.broadcast_to(alone.correction, (4, 2)))
     np.testing.assert_allclose(masked.segment_samples[mask], np.broadcast_to(alone.segment_samples, (4, 2)))
+
+
+# -- the Kalman filter of AR(1) noise ---------------------------------------------------------------
+
+
+def _ar1_noise(phi: float, shape: tuple[int, ...], seed: int) -> np.ndarray:
+    """``(T,) + batch + (2,)`` stationary AR(1) noise of unit variance and lag-1 correlation ``phi``."""
+    rng = np.random.default_rng(seed)
+    out = np.empty(shape)
+    out[0] = rng.normal(0.0, 1.0, shape[1:])
+    for t in range(1, shape[0]):
+        out[t] = phi * out[t - 1] + rng.normal(0.0, np.sqrt(1.0 - phi**2), shape[1:])
+    return out
+
+
+def test_kalman_ar1_of_white_noise_is_the_random_walk_kalman_filter():
+    """φ = 0: the augmented filter is Kalman(noise_sd=σ, drift_sd=σ √λ), sample for sample."""
+    ar1 = KalmanAR1(correlation=0.0, drift_ratio=0.3).update_sequence(STREAM)
+    kalman = Kalman(noise_sd=2.0, drift_sd=2.0 * np.sqrt(0.3)).update_sequence(STREAM)
+    np.testing.assert_allclose(ar1, kalman, rtol=1e-12, atol=1e-12)
+
+
+def test_kalman_ar1_of_white_noise_settles_into_iam():
+    """The drift ratio 1/90 is IAM's α = 0.1 once the diffuse start has decayed."""
+    k, i = KalmanAR1(correlation=0.0, drift_ratio=1 / 90).update_sequence(STREAM), IAM().update_sequence(STREAM)
+    assert np.abs(k[-1] - i[-1]).max() < 1e-5 * np.abs(STREAM).max()
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.5, 0.8])
+def test_kalman_ar1_learns_the_noise_correlation(phi):
+    learner = KalmanAR1()
+    learner.update_sequence(np.array([3.0, -2.0]) + 4.0 * _ar1_noise(phi, (1500, 40, 2), seed=5))
+    assert abs(learner.noise_correlation.mean() - phi) < 0.05
+    fixed = KalmanAR1(correlation=0.3).reset(2)
+    assert (fixed.noise_correlation == 0.3).all()
+    with pytest.raises(DriftlabError, match="no state"):
+        _ = KalmanAR1().noise_correlation
+
+
+def test_kalman_ar1_takes_correlated_noise_for_less_evidence_than_the_kalman_filter():
+    """On AR(1) noise (φ = 0.8) around a constant bias the Kalman filter's noise estimate (from
+    first differences) sees a fifth of the variance, so ordinary runs of noise pass for jumps;
+    the AR(1) filter's correction stays closer to the bias, and follows a step of 3 s."""
+    noise = 5.0 * _ar1_noise(0.8, (1000, 40, 2), seed=6)
+    bias = np.where(np.arange(1000)[:, None, None] < 700, np.array([3.0, -2.0]), np.array([18.0, -2.0]))
+    rmse = {}
+    for learner in (KalmanAR1(), Kalman()):
+        err = learner.update_sequence(bias + noise) - bias
+        rmse[learner.name] = np.sqrt(np.mean(np.sum(err[200:700] ** 2, axis=-1)))
+        if learner.name == "kalman-ar1":
+            assert abs(err[740, :, 0].mean()) < 0.1 * 15.0  # within 10 % of the step 40 samples on
+    assert rmse["kalman-ar1"] < 0.85 * rmse["kalman"]
+
+
+@pytest.mark.parametrize("correlation", [None, 0.8])
+def test_kalman_ar1_shrinks_only_the_correction_the_evidence_does_not_support(correlation):
+    """The shrinkage leaves the filter alone (its b̂ is the unshrunk correction, bit for bit) and
+    scales the correction by b̂² / (b̂² + k Var(b̂)): around no bias it is mostly shrunk away, a bias
+    of 8 s and 6 s (AR(1) noise, φ = 0.8, s = 5) is kept nearly whole."""
+    noise = 5.0 * _ar1_noise(0.8, (600, 40, 2), seed=7)
+    for bias, low, high in (([0.0, 0.0], 0.0, 0.65), ([40.0, -30.0], 0.97, 1.0)):
+        plain = KalmanAR1(correlation=correlation, shrink=0.0).update_sequence(bias + noise)
+        learner = KalmanAR1(correlation=correlation, shrink=1.0)
+        shrunk = learner.update_sequence(bias + noise)
+        np.testing.assert_array_equal(np.moveaxis(learner._state["filter"][0], 0, -1), plain[-1])
+        size = np.sqrt(np.mean(shrunk[200:] ** 2, axis=(0, 1)) / np.mean(plain[200:] ** 2, axis=(0, 1)))
+        assert ((low < size) & (size <= high)).all(), (bias, size)
+        assert (np.abs(shrunk) <= np.abs(plain)).all()  # toward 0, never past it

@@ -3,8 +3,9 @@
 >>> learner = make_learner("iam")
 >>> learner.alpha
 0.1
->>> sorted(LEARNERS)
-['aia', 'atc', 'bocpd', 'cusum', 'default', 'heading', 'heading-drift', 'huber', 'iam', 'kalman', 'memory']
+>>> sorted(LEARNERS)  # doctest: +NORMALIZE_WHITESPACE
+['aia', 'atc', 'bocpd', 'cusum', 'default', 'heading', 'heading-drift', 'huber', 'iam', 'kalman', 'kalman-ar1',
+ 'memory']
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from driftlab.learners.heading_drift import HeadingDrift
 from driftlab.learners.huber import Huber
 from driftlab.learners.incremental import AIA, IAM, IncrementalAverage
 from driftlab.learners.kalman import Kalman
+from driftlab.learners.kalman_ar1 import KalmanAR1
 from driftlab.learners.memory import FloorMemory
 from driftlab.learners.registry import (
     LEARNERS,
@@ -28,7 +30,7 @@ from driftlab.learners.registry import (
     register_learner,
 )
 
-for _cls in (Default, ATC, AIA, IAM, Kalman, Huber, Cusum, BOCPD, Heading, HeadingDrift, FloorMemory):
+for _cls in (Default, ATC, AIA, IAM, Kalman, KalmanAR1, Huber, Cusum, BOCPD, Heading, HeadingDrift, FloorMemory):
     register_learner(_cls)
 
 
@@ -46,6 +48,7 @@ __all__ = [
     "Huber",
     "IncrementalAverage",
     "Kalman",
+    "KalmanAR1",
     "Learner",
     "learner_from_dict",
     "learner_parameters",
