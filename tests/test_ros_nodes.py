@@ -514,16 +514,22 @@ def test_run_graph_starts_its_own_master_and_stops_everything(tmp_path, monkeypa
     learned = []
 
     def ctrl_c_once_learned() -> None:  # Ctrl-C once the first sample is saved
-        learned.append(wait_until(lambda: saved_count(tmp_path / "models", "GPR", "pvc") > 0, WAIT_S))
-        if learned[0]:
+        try:
+            learned.append(wait_until(lambda: saved_count(tmp_path / "models", "GPR", "pvc") > 0, WAIT_S))
+        except Exception as error:  # reading the store failed: the test fails on it, the graph still ends
+            learned.append(error)
+        if learned[0] is True:
             _thread.interrupt_main()
         else:  # a hang: end the graph by its master, which run_graph reports
             xmlrpc.client.ServerProxy(uri).shutdown("/test", "no sample in time")
 
     threading.Thread(target=ctrl_c_once_learned, daemon=True).start()
+    started = time.monotonic()
+    # the duration only bounds a hang of this test (no Ctrl-C reached run_graph): it ends the graph as well
     models = ros.run_graph(["GPR"], "pvc", "atc", time_scale=TIME_SCALE, master_uri=uri,
-                           model_dir=tmp_path / "models", log_dir=tmp_path / "logs")
+                           model_dir=tmp_path / "models", log_dir=tmp_path / "logs", duration_s=2 * WAIT_S)
     assert learned == [True]
+    assert time.monotonic() - started < 2 * WAIT_S, "the Ctrl-C did not end run_graph (its duration did)"
     assert not ros.launch.master_online(uri)  # the master it started is gone again
     assert saved_model(models, "GPR", "pvc")["state"]["count"][0] > 0
 
