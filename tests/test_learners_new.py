@@ -384,7 +384,7 @@ def test_the_fused_heading_step_gives_the_references_results(small_batches_fused
 
 
 def test_the_fused_arctangent_is_numpys():
-    from driftlab.learners.heading_kernel import atan2
+    from driftlab.geometry_kernel import atan2
 
     rng = np.random.default_rng(16)
     points = np.concatenate([rng.normal(0.0, 1.0, (2000, 2)), rng.normal(0.0, 1.0, (200, 2)) * 1e-8,

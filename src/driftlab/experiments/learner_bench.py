@@ -505,7 +505,11 @@ def run_arena_bench(seeds: int = 3, seed: int = 0, learners: Sequence[str] | Non
 
     A learner *improves on Default* in a pair when it wins there by the thesis's rule (lower MAE,
     ties broken by lower σ_d; a run with fewer than 10 passes cannot win), seed by seed; the
-    count of pairs improved is averaged over seeds with a bootstrap interval.
+    count of pairs improved is averaged over seeds with a bootstrap interval.  Unlike the arena
+    report's rule (:mod:`driftlab.experiments.winners`), which calls a pair whose Default run
+    has fewer than 10 passes undecided, here a learner that drove its passes where Default
+    circled has improved on it, and MAE is not rounded: on 3 seeds of the shipped fleet the
+    report's rule counts about 4 pairs fewer for every learner (IAM 17.7, ``kalman-ar1`` 17.0).
     """
     from driftlab.arena.metrics import metrics_of
     from driftlab.experiments.arena import ARENA_ROBOTS, ArenaSetting, pairs

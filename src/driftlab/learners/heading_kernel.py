@@ -3,9 +3,9 @@
 The NumPy reference (:meth:`Heading._learn <driftlab.learners.heading.Heading._learn>`) is the
 definition.  At 10,000 streams its cost is mostly ``np.arctan2`` (a scalar libm call per
 stream) and the complex arithmetic's passes; this loop does the whole step per stream, with the
-angle from :func:`atan2` — Cephes' double-precision arctangent (S. L. Moshier, *Cephes Math
-Library*, ``atan.c``: a rational approximation after reducing the argument to
-``|x| ≤ tan(π/8)``), written with selects so that the loop vectorises — and the gain's modulus as
+angle from :func:`driftlab.geometry_kernel.atan2` — Cephes' double-precision arctangent
+(S. L. Moshier, *Cephes Math Library*, ``atan.c``), written out and inlined, the one the arena's
+kernels use (``docs/decisions.md``, decision 30) — and the gain's modulus as
 ``√(re² + im²)``.  Both agree with NumPy's ``arctan2`` and ``abs`` to a couple of units in the
 last place, so the two forms agree to rounding (1e-13).
 """
@@ -16,33 +16,8 @@ import math
 
 import numba
 
+from driftlab.geometry_kernel import atan2
 from driftlab.kernel import JIT_OPTIONS
-
-_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
-      -1.228866684490136173410e2, -6.485021904942025371773e1)
-_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
-      4.853903996359136964868e2, 1.945506571482613964425e2)
-_T3P8 = 2.41421356237309504880  # tan(3π/8)
-_MOREBITS = 6.123233995736765886130e-17  # π/2 − float(π/2)
-
-
-@numba.njit(inline="always", **JIT_OPTIONS)
-def atan2(y, x):  # pragma: no cover - compiled
-    """``atan2(y, x)`` in (−π, π] (Cephes ``atan`` on ``|y/x|``, then the quadrant); finite ``x``, ``y``."""
-    ax, ay = abs(x), abs(y)
-    num = min(ax, ay)
-    den = max(ax, ay)
-    t = num / den if den > 0.0 else 0.0  # in [0, 1]
-    big = t > 0.66
-    u = (t - 1.0) / (t + 1.0) if big else t
-    z = u * u
-    p = (((_P[0] * z + _P[1]) * z + _P[2]) * z + _P[3]) * z + _P[4]
-    q = ((((z + _Q[0]) * z + _Q[1]) * z + _Q[2]) * z + _Q[3]) * z + _Q[4]
-    r = u * (z * p / q) + u
-    a = (math.pi / 4 + (r + 0.5 * _MOREBITS)) if big else r  # atan(t), t ≤ 1
-    a = (math.pi / 2 + _MOREBITS - a) if ay > ax else a  # atan(ay/ax) for ay > ax: π/2 − atan(ax/ay)
-    a = (math.pi - a) if x < 0.0 else a
-    return math.copysign(a, y)  # a ≥ 0: −a below the x axis, and for y = −0 (as atan2)
 
 
 @numba.njit(**JIT_OPTIONS)
