@@ -13,10 +13,8 @@ from __future__ import annotations
 import numba
 
 from driftlab.kernel import JIT_OPTIONS
-from driftlab.learners.noise_limits import CLIP, KAPPA, MIN_VARIANCE
-
-_CAP = CLIP**2
-_INV_KAPPA = 1.0 / KAPPA
+from driftlab.learners.noise_limits import MIN_VARIANCE
+from driftlab.learners.noise_scale_kernel import steady_update
 
 
 @numba.njit(**JIT_OPTIONS)
@@ -38,14 +36,8 @@ def step(e, state, estimate, track_noise, correlation, max_correlation, drift_ra
             x = e[a, i]
             if track:
                 previous = state[5, a, i]
-                d = x - previous
-                d2 = d * d
-                u = state[7, a, i]
-                u1 = u + (min(d2, u * _CAP) * _INV_KAPPA - u) * weight
-                d = x - state[6, a, i]
-                d2 = d * d
-                u = state[8, a, i]
-                u2 = u + (min(d2, u * _CAP) * _INV_KAPPA - u) * weight
+                u1 = steady_update(state[7, a, i], x - previous, weight)
+                u2 = steady_update(state[8, a, i], x - state[6, a, i], weight)
                 state[7, a, i] = u1
                 state[8, a, i] = u2
                 state[5, a, i] = x

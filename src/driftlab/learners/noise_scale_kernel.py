@@ -17,6 +17,13 @@ _CAP = CLIP**2
 _INV_KAPPA = 1.0 / KAPPA
 
 
+@numba.njit(inline="always", **JIT_OPTIONS)
+def steady_update(v, d, weight):  # pragma: no cover - compiled
+    """One stream's estimate ``v`` of ``Var(d)`` after the difference ``d`` in the steady state
+    (past the first ``memory`` differences, ``weight = 1/memory``): ``v + (min(d², CLIP² v)/κ − v)·weight``."""
+    return v + (min(d * d, v * _CAP) * _INV_KAPPA - v) * weight
+
+
 @numba.njit(**JIT_OPTIONS)
 def update(errors, count, last, dvar, memory, out):  # pragma: no cover - compiled
     """In place, for flat arrays: ``errors``, ``last``, ``dvar``, ``out`` ``(2, N)``; ``count`` ``(N,)``."""
