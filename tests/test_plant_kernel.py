@@ -107,15 +107,16 @@ def test_a_run_draws_the_same_alone_in_a_batch_and_when_frames_are_skipped():
 
 
 def plant(n: int = 60):
-    """Robots with every effect: latency (two values), kicks, grip delay, slip, drift, heading and position noise,
-    the battery's speed sag."""
+    """Robots with every effect: latency (two values), kicks, grip delay, slip, drift (scaled on one floor), heading
+    and position noise, the battery's speed sag."""
     robots = [RobotParams(wheel_mismatch=0.03, command_latency_s=0.1, rcs_drift_sd_deg_min=0.5,
                           rcs_random_walk_deg_sqrt_min=0.3, position_noise_cm_sqrt_m=0.5, battery_runtime_min=0.1,
                           battery_speed_sag=0.3),
               RobotParams(wheel_mismatch=-0.02, command_latency_s=0.1, rcs_drift_deg_min=1.0,
                           position_noise_cm_sqrt_m=1.0, battery_runtime_min=3.0)]
     floors = [Surface("rough", 0.9, stiction_speed_cm_s=5.0, grip_delay_s=0.1, slip_sd=0.05, slip_correlation_s=2.0,
-                      heading_noise_deg_sqrt_s=20.0, start_kick_deg=20.0, heading_noise_saturation_cm_s=14.0),
+                      heading_noise_deg_sqrt_s=20.0, start_kick_deg=20.0, heading_noise_saturation_cm_s=14.0,
+                      rcs_drift_scale=0.6),
               Surface("plain")]
     return [robots[i % 2] for i in range(n)], [floors[(i // 2) % 2] for i in range(n)]
 

@@ -121,6 +121,29 @@ def test_the_heading_reference_drift_rate_varies_from_session_to_session():
     assert drifted[20].std() / drifted[5].std() == pytest.approx(4.0, rel=0.05)
 
 
+def test_the_floor_scales_the_heading_reference_drift():
+    """On a floor with rcs_drift_scale c the offset drifts c times as far — rate, spread and random
+    walk alike (the same draws) — and the straight-drive protocol scales the drift between runs too."""
+    from driftlab.robot.straight_drive import straight_drive
+
+    params = RobotParams(rcs_drift_deg_min=-1.0, rcs_drift_sd_deg_min=2.0, rcs_random_walk_deg_sqrt_min=0.5)
+    moved = {}
+    for scale in (1.0, 0.5, 0.0):
+        model = SpheroModel([params] * 50, Surface(rcs_drift_scale=scale), np.random.default_rng(4))
+        start = model.rcs_offset_rad.copy()
+        for _ in range(5):
+            model.step(60.0)
+        moved[scale] = model.rcs_offset_rad - start
+    assert np.abs(moved[1.0]).max() > np.radians(5)
+    np.testing.assert_allclose(moved[0.5], 0.5 * moved[1.0], rtol=1e-12, atol=1e-15)
+    assert not moved[0.0].any()
+    lateral = {scale: straight_drive(params, Surface(rcs_drift_scale=scale), 50, np.random.default_rng(5))[:, 1].std()
+               for scale in (1.0, 0.0)}
+    assert lateral[0.0] < 0.1 * lateral[1.0]
+    with pytest.raises(DriftlabError, match="rcs_drift_scale"):
+        Surface(rcs_drift_scale=-0.1)
+
+
 def test_the_floors_heading_noise_wobbles_a_slow_robot_more_than_a_fast_one():
     """The heading noise is stated at 20 cm/s and scales as (20/v)²: under the heading controller
     (gain K) the heading wobbles with a standard deviation of noise·(20/v)²/√(2K)."""

@@ -157,11 +157,11 @@ def z_scores(target: Moments, simulated: tuple[np.ndarray, np.ndarray]) -> dict[
 
 #: What the shipped fleet achieves on Table 4.3 in expectation (issue 10's bar: 16 of 18 means
 #: inside the simulated 95 % interval, every σ within ±30 %); see the README and the arena report.
-EXPECTED_INSIDE, EXPECTED_SIGMA_OK = 15, 14  # seed 0 gives 16 and 15; seeds 0–9 give 14–17 and 12–15
+EXPECTED_INSIDE, EXPECTED_SIGMA_OK = 16, 16  # seeds 0–4 give 16 and 16 each (200 repetitions)
 
 
 def test_the_fleet_reproduces_table_4_3_in_expectation() -> None:
-    """Over 40 repetitions of the whole 30-run experiment (decision 6: a published mean is one
+    """Over 200 repetitions of the whole 30-run experiment (decision 6: a published mean is one
     draw), each published mean is compared with the central 95 % of the simulated means and each
     published σ with the expected σ."""
     from driftlab.experiments.arena import motion_intervals

@@ -58,10 +58,12 @@ def test_fitted_robots_have_their_own_floors_and_the_others_share_them() -> None
     for floors in FITTED_FLOORS.values():
         for name, floor in floors.items():
             shared = SURFACES[name]
-            # Only the fitted scatter differs from the shared floor.
-            assert replace(floor, grip_delay_s=0, slip_sd=0, start_kick_deg=0) == replace(
-                shared, grip_delay_s=0, slip_sd=0, start_kick_deg=0
-            )
+            # Only the fitted scatter (and the floor's share in the drift) differs from the shared floor.
+            fitted = {"grip_delay_s": 0, "slip_sd": 0, "start_kick_deg": 0, "rcs_drift_scale": 1}
+            assert replace(floor, **fitted) == replace(shared, **fitted)
+    # The arena's floors keep the drift as the arena fit had it.
+    assert all(f.rcs_drift_scale == 1 for f in SURFACES.values())
+    assert FITTED_FLOORS["PGW"]["pvc"].rcs_drift_scale == 1 and FITTED_FLOORS["PGW"]["ideal"].rcs_drift_scale < 1
 
 
 def steady_heading_error_rad(params: RobotParams, speed: int) -> float:

@@ -139,8 +139,11 @@ def run_motion_analysis(seed: int, fleet: Fleet | None = None) -> tuple[Table, d
 
 
 #: Repetitions of the whole motion analysis behind :class:`MotionInterval` (thesis Table 4.3
-#: "in expectation": the published means are one draw each, decision 6).
-MOTION_SEEDS = 40
+#: "in expectation": the published means are one draw each, decision 6).  200, not 40: the
+#: 2.5th and 97.5th percentiles of 40 simulated means moved a published mean in or out of its
+#: interval from one seed to the next (14–17 of 18 inside over seeds 0–9); of 200 the count is
+#: the same in every seed checked (0–4), and it costs about 7 s.
+MOTION_SEEDS = 200
 
 
 @dataclass(frozen=True)

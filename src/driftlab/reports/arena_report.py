@@ -207,8 +207,11 @@ def render_arena_report(study: ArenaStudy, figures: dict[str, str] | None) -> st
         centred_x = sum(int(iv.low[0] + iv.high[0] > 0) for iv in intervals.values())
         centred_y = sum(int(iv.low[1] + iv.high[1] > 0) for iv in intervals.values())
         out += ["", f"**In expectation** ({reps} repetitions of the whole experiment): {inside} of {total} published "
-                f"means lie inside the simulated 95 % interval (the issue's bar: 16 of 18), and {close} of {total} "
+                f"means lie inside the simulated 95 % interval (driftlab's bar: 16 of 18), and {close} of {total} "
                 f"expected σ lie within ±{SIGMA_TOLERANCE:.0%} of the published σ (✗ marks the others). "
+                "No model whose scatter grows with the distance driven can match every σ: YRB's published "
+                "scatter shrinks from 50 to 100 cm on both floors (PVC x 6.97 → 3.14 cm, mat y 4.18 → 3.78; "
+                "docs/model.md). "
                 f"{centred_x} of {len(intervals)} intervals of the longitudinal mean and {centred_y} of the lateral "
                 "one "
                 "are centred above 0, the side of the published means (x > 0 and y > 0 in 16 of 18, decision 6): the "

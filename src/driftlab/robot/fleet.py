@@ -128,7 +128,12 @@ FIT_SEED = 0
 # moves further off: ×3.0 against ×1.6).  The last round searched rcs_drift_deg_min=-0.6:0,
 # battery_speed_sag=0.15:0.3, pvc.grip_delay_s=0.22:0.45, pvc.slip_sd=0.01:0.035,
 # pvc.start_kick_deg=70:90, mat.grip_delay_s=0.005:0.04, mat.slip_sd=0.01:0.03 and
-# mat.start_kick_deg=15:30.  PGW's (a round of 40 over its three floors) gained nothing.
+# mat.start_kick_deg=15:30.  PGW's (a round of 40 over its three floors) gained nothing.  PGW's
+# ideal floor then got rcs_drift_scale = 0.6 (Surface: the floor's share in the drift), chosen from
+# 0.3-1 on its own row (motion_intervals seeds 0-9): its σ_y 2.7 → 1.7-1.9 cm (thesis 1.64), its
+# means still inside the interval in every seed; the other floors keep 1 (PGW's PVC drives in the
+# arena; 0.3-0.6 on YRB's mat traded its means for its σ's), and its mat's slip_sd 0.02723 → 0.023
+# (its σ_x at 50 cm 1.68 → 1.56, thesis 1.35; at 100 cm 2.62 → 2.42, thesis 2.46).
 FLEET: dict[str, RobotParams] = {
     "GPR": _robot(speed_gain=1.02, wheel_mismatch=0.030, heading_gain_per_s=2.032,
                   rcs_drift_deg_min=-1.258, battery_runtime_min=50.0),
@@ -151,9 +156,10 @@ FLEET: dict[str, RobotParams] = {
 #: Each fitted robot's own version of the floors it was measured on (see the fit above).
 FITTED_FLOORS: dict[str, dict[str, Surface]] = {
     "PGW": {
-        "ideal": replace(SURFACES["ideal"], grip_delay_s=0.105, slip_sd=0.004828, start_kick_deg=0.2239),
+        "ideal": replace(SURFACES["ideal"], grip_delay_s=0.105, slip_sd=0.004828, start_kick_deg=0.2239,
+                         rcs_drift_scale=0.6),
         "pvc": replace(SURFACES["pvc"], grip_delay_s=0.1251, slip_sd=1.255e-06, start_kick_deg=41.5),
-        "mat": replace(SURFACES["mat"], grip_delay_s=0.01571, slip_sd=0.02723, start_kick_deg=28.02),
+        "mat": replace(SURFACES["mat"], grip_delay_s=0.01571, slip_sd=0.023, start_kick_deg=28.02),
     },
     "YRB": {
         "pvc": replace(SURFACES["pvc"], grip_delay_s=0.3493, slip_sd=0.01375, start_kick_deg=78.65),

@@ -30,9 +30,10 @@ One :meth:`SpheroModel.step` of length ``dt`` advances all N robots with NumPy o
    rolled in the step is the trapezoid ``(v_old + v)/2·dt`` (exact for a linear ramp), less the
    rolling slip: ``ds = (v_old + v)/2·dt·(1 − slip_sd·u)`` with ``u`` a unit Ornstein–Uhlenbeck
    process, ``u ← ρ·u + √(1 − ρ²)·Z``, ``ρ = e^{−dt/τ}`` (exact discretisation);
-5. RCS drift: ``offset += rate·dt + walk·√dt·Z``, each robot's ``rate`` drawn once at
+5. RCS drift: ``offset += c·rate·dt + c·walk·√dt·Z``, each robot's ``rate`` drawn once at
    construction, ``rcs_drift_deg_min + rcs_drift_sd_deg_min·Z`` (drawn only when some robot
-   has a spread, so robots without one draw exactly what they drew before it existed);
+   has a spread, so robots without one draw exactly what they drew before it existed), ``c`` the
+   floor's ``rcs_drift_scale`` (1 but on PGW's ideal floor: the numbers are unchanged by it);
 6. heading: the proportional yaw controller on the gyro heading ``h = degrees(ψ − offset)``,
    discretised exactly, ``Δψ_c = clip(radians(wrap(h* − h))·(1 − e^{−K·dt}), ±ω_max·dt)``, plus
    the wheel-mismatch turn ``Δψ_d = −mismatch/track·ds`` (curvature, so the path of a robot
@@ -361,7 +362,9 @@ class SpheroModel:
         ds = np.where(self._alive, 0.5 * (v_old + self._v) * rolling_s, 0.0) * self._ground_fraction()
 
         # 5. RCS drift
-        self._offset += rcs_drift_rad(self._drift_rate, r["rcs_random_walk_deg_sqrt_min"], dt_s, self._rng)
+        scale = f["rcs_drift_scale"]
+        self._offset += rcs_drift_rad(self._drift_rate * scale, r["rcs_random_walk_deg_sqrt_min"] * scale, dt_s,
+                                      self._rng)
 
         # 6. heading: proportional yaw controller on the gyro heading, plus the wheel mismatch
         error_rad = np.radians(wrap_deg(self._command_deg - np.degrees(self._psi - self._offset)))

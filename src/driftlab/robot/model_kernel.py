@@ -90,8 +90,8 @@ def step_factors(robot: dict[str, np.ndarray], floor: dict[str, np.ndarray], dri
     rho = np.exp(-dt / floor["slip_correlation_s"])
     minutes = np.broadcast_to(dt, drift_rate.shape) / 60.0
     rows = (rho, np.sqrt(1.0 - rho**2), -np.expm1(-robot["heading_gain_per_s"] * dt),
-            np.radians(robot["max_turn_rate_deg_s"]) * dt, drift_rate * minutes,
-            robot["rcs_random_walk_deg_sqrt_min"] * np.sqrt(minutes))
+            np.radians(robot["max_turn_rate_deg_s"]) * dt, drift_rate * floor["rcs_drift_scale"] * minutes,
+            robot["rcs_random_walk_deg_sqrt_min"] * floor["rcs_drift_scale"] * np.sqrt(minutes))
     return np.ascontiguousarray(rows, dtype=float)
 
 

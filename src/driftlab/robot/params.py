@@ -209,6 +209,13 @@ class Surface:
       it and the heading controller turns it back, leaving a lateral offset of about
       ``v·kick/K`` that does not grow with the distance driven.  This is our model of the
       thesis's finding that the error is not cumulative with distance (§4.1).
+    - ``rcs_drift_scale`` (–, default 1, [0, 5]): the floor's share in the heading reference's
+      drift.  While a robot is on this floor its RCS drift — the rate, the session-to-session
+      spread of the rate and the random walk (:class:`RobotParams`) — is multiplied by it.  The
+      thesis blames the drift on the inner drive slipping in the shell (§1, §6.3.2), which a clean,
+      even floor provokes less: Table 4.3's smallest lateral scatter is PGW's on the ideal floor
+      (σ_y 1.64 cm against 4.65–5.30 on PVC and mat), which PGW's drift spread, fitted with the
+      arena on carpet, would put at 2.7 cm; PGW's ideal floor has 0.6 (``driftlab.robot.fleet``).
     """
 
     name: str = "perfect"
@@ -220,6 +227,7 @@ class Surface:
     heading_noise_deg_sqrt_s: float = _param(0.0, "deg/sqrt(s)", 0.0, 90.0)
     start_kick_deg: float = _param(0.0, "deg", 0.0, 90.0)
     heading_noise_saturation_cm_s: float = _param(10.0, "cm/s", 1.0, 20.0)
+    rcs_drift_scale: float = _param(1.0, "", 0.0, 5.0)
 
     def __post_init__(self) -> None:
         _validate(self)

@@ -22,9 +22,9 @@ The 30 runs are simulated as 30 robots of the same parameters driven at once.  T
 real experiment followed each other every ``run_interval_s`` seconds (the thesis does not state
 it; we assume 30 s), and the RCS offset drifts between them: robot k starts with the offset
 drifted over ``k·run_interval_s`` seconds (:func:`~driftlab.robot.model.rcs_drift_rad`, the same
-drift law the plant applies during a run).  The drift rate of one experiment (one session
-of 30 runs) is ``rcs_drift_deg_min + rcs_drift_sd_deg_min·Z``, drawn once per experiment: a
-directional drift per robot whose rate varies from session to session.
+drift law the plant applies during a run, scaled by the floor's ``rcs_drift_scale``).  The drift
+rate of one experiment (one session of 30 runs) is ``rcs_drift_deg_min + rcs_drift_sd_deg_min·Z``,
+drawn once per experiment: a directional drift per robot whose rate varies from session to session.
 
 The battery drains through the session too: the first run starts fully charged, and run k
 with the charge left after k run intervals (at rest at the battery's idle draw, driving at
@@ -150,8 +150,11 @@ def straight_drive_experiments(
     if params.rcs_drift_sd_deg_min > 0:
         rate = np.clip(rate + params.rcs_drift_sd_deg_min * rng.spawn(1)[0].standard_normal(experiments), -60, 60)
     # RCS offset at the start of run k: the drift over k run intervals (0 for the first run).
+    # (The robot waits on the floor between runs: the floor scales the drift there as while rolling.)
+    scale = surface.rcs_drift_scale
     drift = rcs_drift_rad(
-        rate[:, None], params.rcs_random_walk_deg_sqrt_min, np.full((experiments, runs - 1), run_interval_s), rng
+        rate[:, None] * scale, params.rcs_random_walk_deg_sqrt_min * scale,
+        np.full((experiments, runs - 1), run_interval_s), rng
     )
     heading_rad = np.concatenate((np.zeros((experiments, 1)), np.cumsum(drift, axis=1)), axis=1)
 
