@@ -160,6 +160,22 @@ def test_cli_bad_input_is_one_line_and_status_2(tmp_path, args, message):
     assert not (tmp_path / "out").exists()
 
 
+def test_common_numbers_give_runs_that_differ_only_in_the_learner_the_same_draws():
+    """With common random numbers two learners' runs start from the same calibration (drawn before either
+    learns) and differ only once a correction is applied; without, each run has its own draws."""
+    from driftlab.experiments.arena import ArenaSetting
+    from driftlab.experiments.arena_sim import simulate_arena
+
+    setting = ArenaSetting("carpet", True, 50.0, 50.0)
+    runs = [setting.run("GPR", "default"), setting.run("GPR", "iam")]
+    paired = simulate_arena(runs, 0, max_minutes=0.3, common_numbers=True, heat_map=False)
+    apart = simulate_arena(runs, 0, max_minutes=0.3, heat_map=False)
+    assert paired.calibrations[0] == paired.calibrations[1]
+    assert apart.calibrations[0] != apart.calibrations[1]
+    assert apart.calibrations[0] != paired.calibrations[0]  # the learner-free key is a stream of its own
+    assert not np.array_equal(paired.passes[0]["d_px"], paired.passes[1]["d_px"])  # the learners then differ
+
+
 def test_a_floor_schedule_moves_the_robots_and_tells_a_memory_learner():
     """Carpet, then PVC from 0.2 min: the robot's floor changes and FloorMemory gets a PVC model."""
     from driftlab.experiments.arena import ArenaSetting

@@ -76,6 +76,11 @@ class ArenaRun:
     def key(self) -> tuple:
         return (self.robot, self.floor, self.periodic, self.u, self.r, self.learner, self.feed)
 
+    def key_without_learner(self) -> tuple:
+        """The run's key with its learner left out: the streams of runs that differ only in the learner
+        (common random numbers, ``simulate_arena(..., common_numbers=True)``)."""
+        return (self.robot, self.floor, self.periodic, self.u, self.r, self.feed)
+
 
 @dataclass
 class ArenaResult:
@@ -114,7 +119,7 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
                    robot_params: Sequence[RobotParams] | None = None,
                    surfaces: Sequence[Surface] | None = None,
                    floor_schedule: Sequence[tuple[float, Sequence[str | None]]] | None = None,
-                   heat_map: bool = True) -> ArenaResult:
+                   heat_map: bool = True, common_numbers: bool = False) -> ArenaResult:
     """Run every configuration of ``runs`` in one vectorised batch (module docstring).
 
     Args:
@@ -146,6 +151,12 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
             run's floor, at the start and at every change.
         heat_map: count the frames each run is seen in each cell (:attr:`ArenaResult.heat`,
             4.8 kB per run); ``False`` leaves it ``None``.
+        common_numbers: key each run's streams without its learner
+            (:meth:`ArenaRun.key_without_learner`), so that runs differing only in the learner
+            draw the same numbers — the same camera noise, grip delays, slips and drifts frame by
+            frame, until their paths part — and a comparison of learners is paired (the learner
+            benchmark's arena scenarios).  ``False`` (``reproduce arena``): every run its own
+            streams, as every run of the thesis was its own drive.
     """
     runs = list(runs)
     n = check_int("number of runs", len(runs), 1)
@@ -159,7 +170,8 @@ def simulate_arena(runs: Sequence[ArenaRun], seed: int = 0, *, frame_rate_hz: fl
         seeds = given.tolist() if checked else [check_int("seed", s, 0) for s in run_seeds]
     if len(seeds) != n:
         raise DriftlabError(f"run_seeds has {len(seeds)} seeds for {n} runs; expected one per run")
-    streams = RunStreams([run_entropy(s, run.key()) for s, run in zip(seeds, runs)])
+    streams = RunStreams([run_entropy(s, run.key_without_learner() if common_numbers else run.key())
+                          for s, run in zip(seeds, runs)])
     rng_robots = rng_camera = rng_start = streams
 
     fleet = fleet or DEFAULT_FLEET

@@ -508,8 +508,13 @@ def run_arena_bench(seeds: int = 3, seed: int = 0, learners: Sequence[str] | Non
     count of pairs improved is averaged over seeds with a bootstrap interval.  Unlike the arena
     report's rule (:mod:`driftlab.experiments.winners`), which calls a pair whose Default run
     has fewer than 10 passes undecided, here a learner that drove its passes where Default
-    circled has improved on it, and MAE is not rounded: on 3 seeds of the shipped fleet the
-    report's rule counts about 4 pairs fewer for every learner (IAM 17.7, ``kalman-ar1`` 17.0).
+    circled has improved on it, and MAE is not rounded: the report's rule counts about 4 pairs
+    fewer for every learner.
+
+    The runs of one robot, setting and seed draw the same random numbers whatever their learner
+    (``common_numbers``): the learners are compared on the same robot, camera and floor, frame
+    by frame, so a difference between two learners is theirs and not their draws' (the
+    point-mass scenarios are paired the same way, by seed); :func:`paired_difference` states it.
     """
     from driftlab.arena.metrics import metrics_of
     from driftlab.experiments.arena import ARENA_ROBOTS, ArenaSetting, pairs
@@ -541,7 +546,7 @@ def run_arena_bench(seeds: int = 3, seed: int = 0, learners: Sequence[str] | Non
             on_progress(fraction)
 
     result = simulate_arena(batch, max_minutes=max_minutes, run_seeds=run_seeds, on_progress=progress,
-                            floor_schedule=schedule, heat_map=False)
+                            floor_schedule=schedule, heat_map=False, common_numbers=True)
     reference = result.trajectory.reference_distance_px
     table = Table(["scenario", "robot", "setting", "learner", "seed", "samples", *ARENA_METRICS])
     score: dict[tuple[str, int, int, str], tuple[float, float]] = {}
@@ -577,6 +582,16 @@ def run_arena_bench(seeds: int = 3, seed: int = 0, learners: Sequence[str] | Non
                            improved=float(counts.mean()), ci_low=low, ci_high=high, pairs=len(grid_pairs))
     return ArenaBench(seeds, seed, {s: list(v[1]) for s, v in plan.items()}, {s: len(v[0]) for s, v in plan.items()},
                       table, pair_table, improved, values)
+
+
+def paired_difference(arena: ArenaBench, scenario: str, a: str, b: str) -> tuple[float, float, float]:
+    """The pairs ``a`` improves on Default minus the pairs ``b`` does, averaged over seeds, with its
+    95 % bootstrap interval (the same resamples of seeds for both: the runs of a seed share their
+    random numbers, so the difference is paired): ``(mean, low, high)``."""
+    diff = arena.improved[(scenario, a)] - arena.improved[(scenario, b)]
+    resample = _seed_generator(arena.seed, 2000, 0).integers(0, arena.seeds, (BOOTSTRAP, arena.seeds))
+    low, high = _interval(diff[resample].mean(axis=1))
+    return float(diff.mean()), low, high
 
 
 def add_arena_rows(leaderboard: Table, arena: ArenaBench) -> None:

@@ -17,6 +17,7 @@ from driftlab.experiments.learner_bench import (
     TARGET_REDUCTION,
     THESIS_LEARNERS,
     LearnerBench,
+    paired_difference,
 )
 from driftlab.learners import LEARNERS
 from driftlab.reports.plotting import pyplot, save
@@ -136,8 +137,9 @@ def _arena_section(bench: LearnerBench) -> list[str]:
         out += ["", f"## {title}", "", text.format(pairs=arena.n_pairs[scenario]) + f" {arena.seeds} seed(s) "
                 f"(seed {arena.seed} on). A learner *improves on Default* in a pair when it wins there by the "
                 "thesis's rule — the lower MAE, ties broken by the lower σ_d; a run with fewer than 10 passes cannot "
-                "win — seed by seed. Metrics are averaged over the pairs; brackets: 95 % bootstrap intervals over "
-                "seeds. The virtual fleet is being made more realistic (issue 10): the numbers describe this fleet.",
+                "win — seed by seed; every learner's runs of a seed draw the same random numbers (the same camera "
+                "noise, slips and drifts). Metrics are averaged over the pairs; brackets: 95 % bootstrap intervals "
+                "over seeds. The numbers describe the shipped virtual fleet (docs/model.md), not real robots.",
                 "", "| learner | pairs improved on Default | μ_d (px) | σ_d (px) | MAE (px) | passes/h |",
                 "|---|---|---|---|---|---|"]
         for name in names:
@@ -150,12 +152,13 @@ def _arena_section(bench: LearnerBench) -> list[str]:
             best_t = max(thesis, key=lambda n: arena.improved[(scenario, n)].mean())
             best_n = max(new, key=lambda n: arena.improved[(scenario, n)].mean())
             t, n = rows[(scenario, best_t, "improved_pairs")], rows[(scenario, best_n, "improved_pairs")]
-            verdict = "more" if n[0] > t[0] else ("as many" if n[0] == t[0] else "fewer")
-            separated = n[1] > t[2] or t[1] > n[2]
+            diff, low, high = paired_difference(arena, scenario, best_n, best_t)
+            verdict = "more" if low > 0 else ("fewer" if high < 0 else "a tie: neither more nor fewer")
             out += ["", f"The best new learner, **{best_n}**, improves on Default in {n[0]:.1f} of "
                     f"{arena.n_pairs[scenario]} pairs [{n[1]:.1f}, {n[2]:.1f}]; the best thesis learner, "
-                    f"{_label(best_t)}, in {t[0]:.1f} [{t[1]:.1f}, {t[2]:.1f}]: {verdict} pairs, with intervals that "
-                    f"{'do not ' if separated else ''}overlap."
+                    f"{_label(best_t)}, in {t[0]:.1f} [{t[1]:.1f}, {t[2]:.1f}]. Paired by seed (the runs of a seed "
+                    f"share their random numbers), the difference is {diff:+.2f} pairs [{low:+.2f}, {high:+.2f}]: "
+                    f"{verdict} pairs than the best thesis learner, at 95 %."
                     + (" (The thesis, on real robots: 16 of 24 pairs improved by its learners together.)"
                        if scenario == "arena-grid" else "")]
     return out
