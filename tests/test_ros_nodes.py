@@ -234,6 +234,24 @@ def test_driftlab_ros_appends_debians_ros_packages_to_the_path_last():
     assert out == ["True", str(ros.DEBIAN_DIST_PACKAGES / "rospy" / "__init__.py")]
 
 
+def test_a_node_held_by_a_leftover_thread_exits_after_the_grace_time():
+    """A thread that is not a daemon and never ends (as rospy's queued publisher connection can be,
+    writing to a subscriber that does not read) keeps the interpreter from exiting; once a node
+    has shut down, exit_when_stuck ends the process with status 0 and says so on stderr."""
+    _ros()
+    code = ("import threading, time, driftlab.ros\n"
+            "from driftlab.ros.node import exit_when_stuck\n"
+            "threading.Thread(target=time.sleep, args=(600,)).start()\n"
+            "exit_when_stuck(0.5)\n")
+    start = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=WAIT_S)
+    assert done.returncode == 0 and "still running 0.5 s after shutdown: exiting" in done.stderr, done.stderr
+    assert time.monotonic() - start < WAIT_S / 2
+    clean = subprocess.run([sys.executable, "-c", "import driftlab.ros\nfrom driftlab.ros.node import exit_when_stuck\n"
+                            "exit_when_stuck(60)\nprint('done')"], capture_output=True, text=True, timeout=WAIT_S)
+    assert clean.returncode == 0 and clean.stdout == "done\n" and "exiting" not in clean.stderr  # no wait, no word
+
+
 @pytest.mark.parametrize("heading_deg_cw", [0, 1, 45, 90, 179, 180, 270, 359])
 @pytest.mark.parametrize("speed", [0.5, 25.5, 60.5, 255.0])
 def test_cmd_vel_round_trips_through_the_drivers_reading(heading_deg_cw, speed):

@@ -1,8 +1,9 @@
 """What every driftlab node shares: start-up, the graph's parameters, rejecting bad messages,
-and the master watchdog."""
+the master watchdog, and a bounded exit."""
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -19,6 +20,9 @@ from driftlab.ros.interface import namespace
 #: How often the watchdog asks the master whether it is alive, and how many misses end the node.
 WATCHDOG_PERIOD_S = 0.5
 WATCHDOG_MISSES = 2
+#: How long a node may take to exit once its spin has returned (its shutdown hooks have run by
+#: then), s: :func:`exit_when_stuck`.
+EXIT_GRACE_S = 5.0
 #: The thesis's arena floor (§6.2), the default of ``/floor``.
 DEFAULT_FLOOR = "carpet"
 
@@ -40,6 +44,29 @@ def run_node(name: str, build: Callable[[], object], watch_master: bool = True) 
     if watch_master:
         threading.Thread(target=_watch_master, name="master-watchdog", daemon=True).start()
     getattr(node, "spin", rospy.spin)()
+    exit_when_stuck(EXIT_GRACE_S)
+
+
+def exit_when_stuck(grace_s: float) -> None:
+    """End the process ``grace_s`` seconds from now if it is still alive then.
+
+    Called once a node has shut down (its spin returned, rospy's shutdown hooks — the stop
+    commands to the robots among them — have run).  rospy leaves threads that are not daemons
+    behind (a publisher's queued connection writes from one, and blocks while the subscriber at
+    the other end does not read); the interpreter waits for them at exit, and rospy's own SIGINT
+    and SIGTERM handlers do nothing once shutdown has begun, so roslaunch had to SIGKILL such a
+    node.  A daemon thread (it runs while the interpreter waits) ends it with status 0 instead,
+    after a warning on stderr.
+    """
+    def end() -> None:
+        time.sleep(grace_s)
+        sys.stderr.write(f"[{rospy.get_name()}] library threads still running {grace_s:g} s after shutdown: "
+                         "exiting\n")
+        sys.stderr.flush()
+        sys.stdout.flush()
+        os._exit(0)
+
+    threading.Thread(target=end, name="exit-when-stuck", daemon=True).start()
 
 
 def _watch_master() -> None:
