@@ -71,6 +71,39 @@ def test_an_interrupt_leaves_no_partial_output_and_one_line(tmp_path, sig, statu
     assert (out / "result.csv").read_text() == "old\n"
 
 
+def test_a_signal_the_moment_the_staged_directory_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """SIGTERM delivered inside mkdtemp, right after the directory exists (the moment the test of
+    an interrupted `reproduce` signals at): it is held until the directory is in the hands of the
+    block that removes it, so nothing is left."""
+    import tempfile
+
+    from driftlab.output import staged_directory
+
+    class Stop(Exception):
+        pass
+
+    def stop(signum, frame):
+        raise Stop
+
+    real_mkdtemp = tempfile.mkdtemp
+
+    def mkdtemp_then_signal(*args, **kwargs):
+        made = real_mkdtemp(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return made
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp_then_signal)
+    try:
+        with pytest.raises(Stop):
+            with staged_directory(tmp_path / "out"):
+                pytest.fail("the held signal is raised before the body")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert list(tmp_path.iterdir()) == []
+    assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # unblocked again
+
+
 def test_a_signal_after_the_output_is_in_place_changes_nothing(tmp_path):
     out = tmp_path / "results"
     proc = start_hold(tmp_path, out, "--finish")

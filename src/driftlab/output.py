@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import stat
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
@@ -79,6 +80,10 @@ def check_output_dir(path: str | Path, option: str = "output") -> Path:
     return out
 
 
+#: The signals a command is interrupted by (the CLI turns them into an exception).
+_INTERRUPTS = {signal.SIGINT, signal.SIGTERM}
+
+
 @contextmanager
 def staged_directory(out_dir: str | Path) -> Iterator[Path]:
     """Yield a temporary directory whose contents become ``out_dir`` on success.
@@ -87,8 +92,16 @@ def staged_directory(out_dir: str | Path) -> Iterator[Path]:
     """
     out = check_output_dir(out_dir)
     anchor = _existing_ancestor(out.parent.absolute())
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=anchor))
+    # SIGINT and SIGTERM are held while the directory is made: a signal between its making and the
+    # `try` that removes it would leave it behind.  One held meanwhile is raised inside the `try`.
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS)
     try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=anchor))
+    except BaseException:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        raise
+    try:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
         tmp.chmod(0o777 & ~_umask())  # mkdtemp makes it private; the result should not be
         yield tmp
         out.parent.mkdir(parents=True, exist_ok=True)
