@@ -71,37 +71,57 @@ def test_an_interrupt_leaves_no_partial_output_and_one_line(tmp_path, sig, statu
     assert (out / "result.csv").read_text() == "old\n"
 
 
-def test_a_signal_the_moment_the_staged_directory_is_made_leaves_nothing(tmp_path, monkeypatch):
-    """SIGTERM delivered inside mkdtemp, right after the directory exists (the moment the test of
-    an interrupted `reproduce` signals at): it is held until the directory is in the hands of the
-    block that removes it, so nothing is left."""
-    import tempfile
+class Stop(Exception):
+    pass
 
-    from driftlab.output import staged_directory
 
-    class Stop(Exception):
-        pass
+def signal_when_made(monkeypatch, name: str) -> None:
+    """SIGTERM (raising Stop) sent from inside ``os.<name>`` the moment it has made its file: where
+    tempfile.mkdtemp / mkstemp would still be between the making and the return."""
+    real = getattr(os, name)
+
+    def made_then_signalled(*args, **kwargs):
+        made = real(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return made
 
     def stop(signum, frame):
         raise Stop
 
-    real_mkdtemp = tempfile.mkdtemp
+    signal.signal(signal.SIGTERM, stop)  # (restore_sigterm puts the test runner's back)
+    monkeypatch.setattr(os, name, made_then_signalled)
 
-    def mkdtemp_then_signal(*args, **kwargs):
-        made = real_mkdtemp(*args, **kwargs)
-        os.kill(os.getpid(), signal.SIGTERM)
-        return made
 
-    previous = signal.signal(signal.SIGTERM, stop)
-    monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp_then_signal)
-    try:
-        with pytest.raises(Stop):
-            with staged_directory(tmp_path / "out"):
-                pytest.fail("the held signal is raised before the body")
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+@pytest.fixture
+def restore_sigterm():
+    previous = signal.getsignal(signal.SIGTERM)
+    yield
+    signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_signal_the_moment_the_staged_directory_is_made_leaves_nothing(tmp_path, monkeypatch, restore_sigterm):
+    """The moment the test of an interrupted `reproduce` signals at: the directory exists, and the
+    code that removes it must already be in charge of it."""
+    from driftlab.output import staged_directory
+
+    signal_when_made(monkeypatch, "mkdir")
+    with pytest.raises(Stop):
+        with staged_directory(tmp_path / "out"):
+            pytest.fail("the signal is raised before the body")
+    monkeypatch.undo()
     assert list(tmp_path.iterdir()) == []
-    assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # unblocked again
+
+
+def test_a_signal_the_moment_an_atomic_files_temporary_is_made_leaves_nothing(tmp_path, monkeypatch, restore_sigterm):
+    """The same for write_text_atomic's temporary file: no stray ``.name.*`` file, the old file kept."""
+    from driftlab.output import write_text_atomic
+
+    (tmp_path / "state.json").write_text("old")
+    signal_when_made(monkeypatch, "open")
+    with pytest.raises(Stop):
+        write_text_atomic(tmp_path / "state.json", "new")
+    monkeypatch.undo()
+    assert [p.name for p in tmp_path.iterdir()] == ["state.json"] and (tmp_path / "state.json").read_text() == "old"
 
 
 def test_a_signal_after_the_output_is_in_place_changes_nothing(tmp_path):

@@ -13,10 +13,9 @@ temporary file and a rename, with the mode a plain ``open`` would give it.
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
-import signal
 import stat
-import tempfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -80,8 +79,17 @@ def check_output_dir(path: str | Path, option: str = "output") -> Path:
     return out
 
 
-#: The signals a command is interrupted by (the CLI turns them into an exception).
-_INTERRUPTS = {signal.SIGINT, signal.SIGTERM}
+def _fresh_name(folder: Path, prefix: str) -> Path:
+    """A name for a temporary file or directory in ``folder`` that nothing has (64 random bits).
+
+    ``tempfile.mkdtemp`` and ``mkstemp`` make the file and then return its name, so a signal (the
+    CLI turns SIGINT and SIGTERM into an exception) between the making and the ``try`` that
+    removes it would leave it behind; with the name known first it is made inside that ``try``.
+    (Holding the signals with ``pthread_sigmask`` would not do: in a process with other threads
+    the signal is delivered to one of those, and Python runs its handler in the main thread all the
+    same.)
+    """
+    return folder / f"{prefix}{secrets.token_hex(8)}"
 
 
 @contextmanager
@@ -92,17 +100,13 @@ def staged_directory(out_dir: str | Path) -> Iterator[Path]:
     """
     out = check_output_dir(out_dir)
     anchor = _existing_ancestor(out.parent.absolute())
-    # SIGINT and SIGTERM are held while the directory is made: a signal between its making and the
-    # `try` that removes it would leave it behind.  One held meanwhile is raised inside the `try`.
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS)
+    tmp: Path | None = _fresh_name(anchor, f".{out.name}.partial-")
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=anchor))
-    except BaseException:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-        raise
-    try:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-        tmp.chmod(0o777 & ~_umask())  # mkdtemp makes it private; the result should not be
+        try:
+            os.mkdir(tmp, 0o777)  # inside the `try` that removes it (_fresh_name); the umask applies
+        except FileExistsError:
+            tmp = None  # another's: not ours to remove
+            raise
         yield tmp
         out.parent.mkdir(parents=True, exist_ok=True)
         if not out.exists():
@@ -114,28 +118,35 @@ def staged_directory(out_dir: str | Path) -> Iterator[Path]:
                 shutil.rmtree(target)
             os.replace(entry, target)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename.
 
     The file gets the mode a plain ``open(path, "w")`` would give it: an existing file's
-    own mode, else ``0o666`` less the umask (``mkstemp`` alone would make it ``0o600``).
+    own mode, else ``0o666`` less the umask.
     """
     path = Path(path)
     try:
         mode = stat.S_IMODE(path.stat().st_mode)
     except OSError:
         mode = 0o666 & ~_umask()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    tmp: Path | None = _fresh_name(path.parent, f".{path.name}.")
     try:
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)  # inside the `try` (_fresh_name)
+        except FileExistsError:
+            tmp = None  # another's: not ours to remove
+            raise
         os.fchmod(fd, mode)
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise
 
 
