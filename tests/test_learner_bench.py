@@ -16,6 +16,7 @@ from driftlab.experiments.learner_bench import (
     SCENARIOS,
     draw_scenarios,
     learner_offsets,
+    paired_difference,
     recovery_samples,
     run_learner_bench,
 )
@@ -207,3 +208,28 @@ def test_sphero_model_set_surfaces_changes_only_the_masked_robots():
     model = SpheroModel([RobotParams()] * 2, Surface("a", 1.0), np.random.default_rng(0))
     model.set_surfaces(Surface("b", 0.5, heading_noise_deg_sqrt_s=2.0), np.array([False, True]))
     assert model._floor["heading_noise_deg_sqrt_s"].tolist() == [0.0, 2.0] and model._wobbly
+
+
+def test_the_arena_bench_writes_its_tables_and_states_the_paired_difference(tmp_path):
+    """A short arena bench (2 seeds, 3 simulated minutes): its tables, and the report's verdict from
+    the difference paired by seed, which is the difference of the two learners' own counts."""
+    from driftlab.experiments.learner_bench import run_arena_bench
+
+    out = tmp_path / "bench"
+    result = run("bench", "learners", "--seeds", "3", "--learners", "iam,kalman-ar1", "--scenarios", "constant",
+                 "--arena", "--arena-seeds", "2", "--max-minutes", "3", "--no-figures", "-q", "--out", str(out))
+    assert result.exit_code == 0, result.output
+    with open(out / "arena_pairs.csv") as fh:
+        pairs = {(r["scenario"], r["learner"]): r for r in csv.DictReader(fh)}
+    assert set(pairs) == {("arena-grid", "iam"), ("arena-grid", "kalman-ar1"), ("arena-floors", "iam"),
+                          ("arena-floors", "kalman-ar1"), ("arena-floors", "memory")}
+    assert pairs[("arena-grid", "iam")]["pairs"] == "24"
+    report = (out / "report.md").read_text()
+    assert report.count("Paired by seed") == 2
+    arena = run_arena_bench(seeds=2, learners=["iam", "kalman-ar1"], floor_change=False, max_minutes=3.0)
+    assert arena.improved[("arena-grid", "iam")].mean() == float(pairs[("arena-grid", "iam")]["improved"])
+    diff, low, high = paired_difference(arena, "arena-grid", "kalman-ar1", "iam")
+    assert diff == pytest.approx(arena.improved[("arena-grid", "kalman-ar1")].mean()
+                                 - arena.improved[("arena-grid", "iam")].mean())
+    assert low <= diff <= high and f"the difference is {diff:+.2f} pairs [{low:+.2f}, {high:+.2f}]" in report
+    assert paired_difference(arena, "arena-grid", "iam", "iam") == (0.0, 0.0, 0.0)

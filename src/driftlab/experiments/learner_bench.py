@@ -485,6 +485,12 @@ class ArenaBench:
     values: dict[tuple[str, str, str], np.ndarray]
 
 
+def arena_resample(seed: int, seeds: int) -> np.ndarray:
+    """``(BOOTSTRAP, seeds)`` the arena's bootstrap resamples of its seeds (the same for every
+    learner and metric, so that differences are paired)."""
+    return _seed_generator(seed, 2000, 0).integers(0, seeds, (BOOTSTRAP, seeds))
+
+
 def _beats(a: tuple[float, float], b: tuple[float, float]) -> bool:
     """The thesis's winner rule (§6.2): the lower MAE, ties broken by the lower σ_d."""
     (mae_a, sd_a), (mae_b, sd_b) = a, b
@@ -565,7 +571,7 @@ def run_arena_bench(seeds: int = 3, seed: int = 0, learners: Sequence[str] | Non
         for name, value in zip(ARENA_METRICS, (m.mu_d_px, m.sigma_d_px, m.mae_px, per_hour)):
             metric.setdefault((scenario, k, run.learner, name), []).append(value)
     improved, values = {}, {}
-    resample = _seed_generator(seed, 2000, 0).integers(0, seeds, (BOOTSTRAP, seeds))
+    resample = arena_resample(seed, seeds)
     pair_table = Table(["scenario", "learner", "thesis", "improved", "ci_low", "ci_high", "pairs"])
     for scenario, (grid_pairs, learners_here) in plan.items():
         for name in learners_here:
@@ -589,7 +595,7 @@ def paired_difference(arena: ArenaBench, scenario: str, a: str, b: str) -> tuple
     95 % bootstrap interval (the same resamples of seeds for both: the runs of a seed share their
     random numbers, so the difference is paired): ``(mean, low, high)``."""
     diff = arena.improved[(scenario, a)] - arena.improved[(scenario, b)]
-    resample = _seed_generator(arena.seed, 2000, 0).integers(0, arena.seeds, (BOOTSTRAP, arena.seeds))
+    resample = arena_resample(arena.seed, arena.seeds)
     low, high = _interval(diff[resample].mean(axis=1))
     return float(diff.mean()), low, high
 
@@ -597,7 +603,7 @@ def paired_difference(arena: ArenaBench, scenario: str, a: str, b: str) -> tuple
 def add_arena_rows(leaderboard: Table, arena: ArenaBench) -> None:
     """The arena's metrics per scenario and learner (averaged over the pairs, mean over seeds with
     its bootstrap interval) and the pairs improved on Default, as leaderboard rows (loop ``closed``)."""
-    resample = _seed_generator(arena.seed, 2000, 0).integers(0, arena.seeds, (BOOTSTRAP, arena.seeds))
+    resample = arena_resample(arena.seed, arena.seeds)
     for scenario, names in arena.learners.items():
         for name in names:
             rows = [(m, arena.values[(scenario, name, m)]) for m in ARENA_METRICS]
