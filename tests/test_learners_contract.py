@@ -29,6 +29,8 @@ BAD_PARAMS: dict[str, list[dict[str, Any]]] = {
     "huber": [{"clip": 0.0}, {"noise_sd": -1.0}, {"memory": 1}],
     "cusum": [{"drift": -0.5}, {"threshold": 0.0}, {"min_samples": 0}, {"noise_sd": 0.0}, {"memory": True}],
     "bocpd": [{"hazard": 0.0}, {"hazard": 1.0}, {"slots": 1}, {"prior_sd": 0.0}, {"noise_sd": float("nan")}],
+    "bocpd-t": [{"hazard": 0.0}, {"slots": 1}, {"prior_sd": -1.0}, {"prior_dof": 0.0}, {"noise_sd": 0.0},
+                {"memory": 1}],
     "heading": [{"forgetting": 0.0}, {"forgetting": 1.5}, {"reference_length": 0.0}, {"prior_samples": -1.0},
                 {"clip": 0.0}],
     "heading-drift": [{"forgetting": 0.0}, {"rate_prior": -1.0}, {"clip": 0.0}, {"reference_length": -5.0}],
@@ -39,7 +41,8 @@ BAD_PARAMS: dict[str, list[dict[str, Any]]] = {
 UNKNOWN_PARAMS = {"default": {"alpha": 0.5}, "atc": {"alpha": 0.1}, "aia": {"training_size": 3},
                   "iam": {"training_size": 3}, "kalman": {"alpha": 0.1}, "kalman-ar1": {"noise_sd": 1.0},
                   "huber": {"hazard": 0.1},
-                  "cusum": {"alpha": 0.1}, "bocpd": {"threshold": 5.0}, "heading": {"alpha": 0.1},
+                  "cusum": {"alpha": 0.1}, "bocpd": {"threshold": 5.0}, "bocpd-t": {"alpha0": 1.0},
+                  "heading": {"alpha": 0.1},
                   "heading-drift": {"alpha": 0.1},
                   "memory": {"alpha": 0.1}}
 
@@ -84,7 +87,7 @@ def test_a_class_is_checked_with_the_parameters_given():
 
 
 def test_unknown_learner_names_the_choices():
-    names = "aia, atc, bocpd, cusum, default, heading, heading-drift, huber, iam, kalman, kalman-ar1, memory"
+    names = "aia, atc, bocpd, bocpd-t, cusum, default, heading, heading-drift, huber, iam, kalman, kalman-ar1, memory"
     with pytest.raises(DriftlabError, match=f"unknown learner 'xyz'.*{names}"):
         make_learner("xyz")
 

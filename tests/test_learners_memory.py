@@ -12,7 +12,7 @@ from driftlab.learners.checks import check_learner
 from driftlab.model_store import ModelStore
 
 
-@pytest.mark.parametrize("base", ["iam", "kalman", "bocpd", "heading", "atc"])
+@pytest.mark.parametrize("base", ["iam", "kalman", "bocpd", "bocpd-t", "heading", "atc"])
 def test_floor_memory_keeps_the_contract_with_any_base(base):
     params = {"training_size": 3} if base == "atc" else {}
     check_learner(FloorMemory(base=base, base_params=params))

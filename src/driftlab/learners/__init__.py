@@ -4,8 +4,8 @@
 >>> learner.alpha
 0.1
 >>> sorted(LEARNERS)  # doctest: +NORMALIZE_WHITESPACE
-['aia', 'atc', 'bocpd', 'cusum', 'default', 'heading', 'heading-drift', 'huber', 'iam', 'kalman', 'kalman-ar1',
- 'memory']
+['aia', 'atc', 'bocpd', 'bocpd-t', 'cusum', 'default', 'heading', 'heading-drift', 'huber', 'iam', 'kalman',
+ 'kalman-ar1', 'memory']
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 from driftlab.learners.atc import ATC
 from driftlab.learners.base import Learner
 from driftlab.learners.bocpd import BOCPD
+from driftlab.learners.bocpd_t import StudentBOCPD
 from driftlab.learners.cusum import Cusum
 from driftlab.learners.default import Default
 from driftlab.learners.heading import Heading
@@ -30,7 +31,8 @@ from driftlab.learners.registry import (
     register_learner,
 )
 
-for _cls in (Default, ATC, AIA, IAM, Kalman, KalmanAR1, Huber, Cusum, BOCPD, Heading, HeadingDrift, FloorMemory):
+for _cls in (Default, ATC, AIA, IAM, Kalman, KalmanAR1, Huber, Cusum, BOCPD, StudentBOCPD, Heading, HeadingDrift,
+             FloorMemory):
     register_learner(_cls)
 
 
@@ -40,6 +42,7 @@ __all__ = [
     "BOCPD",
     "IAM",
     "LEARNERS",
+    "StudentBOCPD",
     "Cusum",
     "Default",
     "FloorMemory",

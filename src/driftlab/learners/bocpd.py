@@ -163,7 +163,7 @@ class BOCPD(ArrayLearner):
         w *= 1.0 - self.hazard
         if count.size == 0:
             return
-        self._prune(w, n, m, estimate)
+        self._prune(w, [(n, self._kappa), (m, estimate[None])])
 
     def _fused_step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
                     state: dict[str, np.ndarray]) -> bool:
@@ -186,17 +186,20 @@ class BOCPD(ArrayLearner):
                                  work("step", per_run), work("pred", per_run), work("pred32", per_run, np.float32),
                                  work("scratch", (bocpd_kernel.SCRATCH_ROWS, streams)))
 
-    def _prune(self, w: np.ndarray, n: np.ndarray, m: np.ndarray, estimate: np.ndarray) -> None:
+    def _prune(self, w: np.ndarray, fresh: list[tuple[np.ndarray, np.ndarray | float]]) -> None:
         """The least probable run of each stream makes way for a new one, its probability added to
-        the most probable's (the reference of :func:`driftlab.learners.bocpd_kernel.prune`)."""
+        the most probable's (step 4 of :func:`driftlab.learners.bocpd_kernel.step`).  ``fresh``: each
+        per-run state array (run first, ``(slots,) + inner + batch``) with the new run's value
+        (a number, or ``(1,) + inner + batch``)."""
         low = np.argmin(w, axis=0)[None]
         high = np.argmax(w, axis=0)[None]
         merged = np.take_along_axis(w, high, axis=0)
         merged += np.take_along_axis(w, low, axis=0)
         np.put_along_axis(w, high, merged, axis=0)
         np.put_along_axis(w, low, self.hazard, axis=0)
-        np.put_along_axis(n, low, self._kappa, axis=0)
-        np.put_along_axis(m, low[:, None], estimate[None], axis=0)
+        for array, value in fresh:
+            at = low.reshape((1,) + (1,) * (array.ndim - w.ndim) + low.shape[1:])
+            np.put_along_axis(array, at, value, axis=0)
 
     @property
     def run_length(self) -> np.ndarray:

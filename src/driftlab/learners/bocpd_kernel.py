@@ -14,11 +14,12 @@ scalar by the compiler: it cannot prove them apart):
 3. a stream whose total is below ``TINY`` is weighed in log space (:func:`_log_space`: a rare,
    scalar path, as the reference's);
 4. per run: the probability normalised and the estimate; the least and most probable run after
-   the hazard (the first minimum and maximum: NumPy's tie rule); then per run every run grown by
-   the sample, and the pruning — the least probable's place to a new run, its probability to the
-   most probable's; the correction.  Choices are selects, not branches (the comparisons are
-   unpredictable), and no select keeps the value of the array it is stored to (that becomes a
-   masked store, slow on x86).
+   the hazard (the first minimum and maximum: NumPy's tie rule) and the pruning — the least
+   probable's place to a new run, its probability to the most probable's (:func:`prune_weights`,
+   shared, as :func:`prepare` is, with :mod:`driftlab.learners.bocpd_t_kernel`); then per run
+   every run grown by the sample, or the new one in its place; the correction.  Choices are
+   selects, not branches (the comparisons are unpredictable), and no select keeps the value of
+   the array it is stored to (that becomes a masked store, slow on x86).
 
 Elementwise expressions are in the reference's order of operations (and :func:`exp32` is the
 reference's :func:`~driftlab.learners.expf.exp32` operation for operation, in float32); the sums
@@ -84,18 +85,9 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, t
     ``scratch`` ``(SCRATCH_ROWS, N)``."""
     slots, streams = w.shape
     # 1. the errors axis-first, the noise estimate
-    e0, e1 = e[0], e[1]
-    fewest = 1
-    for i in range(streams):
-        e0[i] = errors[i, 0]
-        e1[i] = errors[i, 1]
-        fewest = min(fewest, count[i])
-    if fewest < 1:
+    if not prepare(errors, count, last, dvar, memory, noise_var, e, r, 1):
         return False
-    if noise_var > 0.0:
-        r[...] = noise_var
-    else:
-        noise_scale_kernel.update(e, count, last, dvar, memory, r)
+    e0, e1 = e[0], e[1]
     total, inv_r0, inv_r1 = scratch[_TOTAL], scratch[_INV_R], scratch[_INV_R + 1]
     est0, est1 = scratch[_EST], scratch[_EST + 1]
     r0, r1 = r[0], r[1]
@@ -141,42 +133,11 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, t
             mka, ea, gk, esta = m[k, a], e[a], grow[k], scratch[_EST + a]
             for i in range(streams):
                 esta[i] += uk[i] * (mka[i] + (ea[i] - mka[i]) * gk[i])
-    # the least and most probable run after the hazard (the first: NumPy's tie rule), from one set
-    # of rows to the other.  Every value is loaded before the selects, and no select keeps the value
-    # of the array it is stored to: either would become a masked load or store (slow)
-    keep = 1.0 - hazard
-    w_low, w_high, low, high = scratch[_FIND], scratch[_FIND + 1], scratch[_FIND + 2], scratch[_FIND + 3]
-    u0 = u[0]
-    for i in range(streams):
-        v = u0[i] * keep
-        w_low[i] = v
-        w_high[i] = v
-        low[i] = 0.0
-        high[i] = 0.0
-    for k in range(1, slots):
-        src, dst = _FIND + 4 * ((k + 1) % 2), _FIND + 4 * (k % 2)
-        w_low, w_high, low, high = scratch[src], scratch[src + 1], scratch[src + 2], scratch[src + 3]
-        to_w_low, to_w_high, to_low, to_high = scratch[dst], scratch[dst + 1], scratch[dst + 2], scratch[dst + 3]
-        uk = u[k]
-        place = float(k)
-        for i in range(streams):
-            v, v_low, v_high, lo, hi = uk[i] * keep, w_low[i], w_high[i], low[i], high[i]
-            below = v < v_low
-            above = v > v_high
-            to_low[i] = place if below else lo
-            to_high[i] = place if above else hi
-            to_w_low[i] = v if below else v_low
-            to_w_high[i] = v if above else v_high
-        w_low, w_high, low, high = to_w_low, to_w_high, to_low, to_high
-    # every run grown, and the pruning: the least probable's place to a new run, its probability to
-    # the most probable's
+    low = prune_weights(u, hazard, w, 0, streams, scratch, _FIND)
+    # every run grown, the least probable's place to a new run
     for k in range(slots):
         place = float(k)
-        uk, wk, nk = u[k], w[k], n[k]
-        for i in range(streams):
-            v, merged, lo, hi = uk[i] * keep, w_high[i] + w_low[i], low[i], high[i]
-            v = merged if hi == place else v
-            wk[i] = hazard if lo == place else v
+        nk = n[k]
         for i in range(streams):
             v, lo = nk[i] + 1.0, low[i]
             nk[i] = kappa if lo == place else v
@@ -189,6 +150,72 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, t
         correction[i, 0] = est0[i]
         correction[i, 1] = est1[i]
     return True
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def prepare(errors, count, last, dvar, memory, noise_var, e, r, first):  # pragma: no cover - compiled
+    """The errors axis-first into ``e`` and the noise variance into ``r`` (``noise_var`` if ``> 0``, else
+    the online estimate); ``False``, with nothing but ``e`` written, if a stream has taken fewer than
+    ``first`` errors (the reference's cases)."""
+    streams = count.shape[0]
+    e0, e1 = e[0], e[1]
+    fewest = first
+    for i in range(streams):
+        e0[i] = errors[i, 0]
+        e1[i] = errors[i, 1]
+        fewest = min(fewest, count[i])
+    if fewest < first:
+        return False
+    if noise_var > 0.0:
+        r[...] = noise_var
+    else:
+        noise_scale_kernel.update(e, count, last, dvar, memory, r)
+    return True
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def prune_weights(u, hazard, w, start, size, scratch, row):  # pragma: no cover - compiled
+    """The runs' probabilities after the hazard and the pruning, into ``w[:, start:start + size]``,
+    from their normalised probabilities ``u[:, :size]``: the least probable's place to a new run
+    (probability ``hazard``), its probability to the most probable's.  Returns the least probable's
+    places (as floats, in ``[:size]`` of a row of ``scratch``; its rows ``row`` to ``row + 7`` are used).
+
+    The least and most probable are the first (NumPy's tie rule), found from one set of rows to the
+    other.  Every value is loaded before the selects, and no select keeps the value of the array it
+    is stored to: either would become a masked load or store (slow)."""
+    slots = u.shape[0]
+    keep = 1.0 - hazard
+    w_low, w_high, low, high = scratch[row], scratch[row + 1], scratch[row + 2], scratch[row + 3]
+    u0 = u[0]
+    for i in range(size):
+        v = u0[i] * keep
+        w_low[i] = v
+        w_high[i] = v
+        low[i] = 0.0
+        high[i] = 0.0
+    for k in range(1, slots):
+        src, dst = row + 4 * ((k + 1) % 2), row + 4 * (k % 2)
+        w_low, w_high, low, high = scratch[src], scratch[src + 1], scratch[src + 2], scratch[src + 3]
+        to_w_low, to_w_high, to_low, to_high = scratch[dst], scratch[dst + 1], scratch[dst + 2], scratch[dst + 3]
+        uk = u[k]
+        place = float(k)
+        for i in range(size):
+            v, v_low, v_high, lo, hi = uk[i] * keep, w_low[i], w_high[i], low[i], high[i]
+            below = v < v_low
+            above = v > v_high
+            to_low[i] = place if below else lo
+            to_high[i] = place if above else hi
+            to_w_low[i] = v if below else v_low
+            to_w_high[i] = v if above else v_high
+        w_low, w_high, low, high = to_w_low, to_w_high, to_low, to_high
+    for k in range(slots):
+        place = float(k)
+        uk, wk = u[k], w[k, start:start + size]
+        for i in range(size):
+            v, merged, lo, hi = uk[i] * keep, w_high[i] + w_low[i], low[i], high[i]
+            v = merged if hi == place else v
+            wk[i] = hazard if lo == place else v
+    return low
 
 
 @numba.njit(**JIT_OPTIONS)

@@ -1,0 +1,202 @@
+"""Bayesian online changepoint detection with an unknown mean *and* noise per segment (Student-t predictive).
+
+:class:`~driftlab.learners.bocpd.BOCPD` gives every run length the same noise ``σ`` (one per
+axis, estimated online).  Where segments differ in their noise — the step scenario's floors, of
+7, 2.4, 2.1 and 3 cm standard deviation — a run that knows its own segment's spread weighs the
+next sample better: a quiet segment's run is not fooled by a sample a noisy one would take in
+its stride, and a noisy segment's run does not take its own scatter for a change.  This learner
+is Adams & MacKay's own example model (R. P. Adams and D. J. C. MacKay, *Bayesian Online
+Changepoint Detection*, arXiv:0710.3742, 2007, §3.1): per axis, a segment's mean ``b`` and
+precision ``λ = 1/σ²`` have the conjugate Normal–Gamma prior ``λ ~ Gamma(α₀, β₀)``,
+``b | λ ~ N(m₀, 1/(κ₀λ))``; after each sample ``e`` a run's posterior (``κ, m, α, β``) becomes
+
+    κ' = κ + 1,   m' = (κ m + e)/κ',   α' = α + ½,   β' = β + κ (e − m)²/(2κ'),
+
+and it predicts the next sample by a Student-t of ``2α`` degrees of freedom, location ``m`` and
+scale² ``β (κ + 1)/(α κ)``.  Both axes are one run's (a floor changes both), so a run's
+predictive is the product of its two axes'.  Written by the posteriors before and after the
+sample (the t density is the ratio of the two evidences), the log predictive of a run with
+``n`` samples is, up to a constant common to every run,
+
+    log p = A(n) + α log(β_x β_y) − (α + ½) log(β'_x β'_y),
+    A(n)  = 2 [log Γ(α + ½) − log Γ(α)] + log(κ/(κ + 1)),     α = α₀ + n/2,  κ = κ₀ + n,
+
+so a step takes two logarithms per run: of ``β'_x β'_y`` (kept, the next step's
+``log(β_x β_y)``), and one for ``A``, which each run keeps and carries by the exact recurrence
+``A(n + 1) = log(α² κ/(κ + 2)) − A(n)`` (from ``Γ(x + 1) = x Γ(x)``; a new run starts at ``A(0)``,
+from ``math.lgamma``).
+
+The rest is :class:`~driftlab.learners.bocpd.BOCPD`'s: the run lengths weighed by their
+predictives, grown, the correction the posterior mean of the segment's mean averaged over
+them, and the ``slots`` most probable kept (each sample a new run in the least probable's
+place, its probability to the most probable).  A new run's prior: its mean centred on the
+current estimate with ``κ₀ = 1/prior_sd²`` (``prior_sd`` in the segment's noise standard
+deviations), ``α₀ = prior_dof/2`` (the prior on the noise weighs as ``prior_dof`` samples; a new
+run predicts with ``prior_dof`` degrees of freedom) and ``β₀ = α₀ σ̂²`` (its noise variance
+centred on ``σ̂²``: the difference-variance estimate of :mod:`driftlab.learners.noise_scale` of
+``memory`` samples, or ``noise_sd²``).  The first run's ``β₀`` is set at the first difference
+(before it the stream has one run, whose weight is 1 whatever it predicts).
+
+**Defaults** (hazard 0.01, 4 slots, ``prior_sd`` 2 — ``κ₀`` = 0.25 —, ``prior_dof`` 2, memory
+30): on the learner benchmark's step scenario (100 seeds) they give an RMSE of 2.71 cm in the
+closed loop (``bocpd`` 3.02, AIA 3.74) and 2.11 cm in the open loop; more slots help little
+(2.68 at 6, 2.67 untruncated), a narrower prior hurts (``κ₀`` = 1/25: 2.82); on the other
+scenarios it is about as good as ``bocpd`` (``docs/decisions.md``, decision 31).
+
+**Precision and speed.**  The weights' exponential is BOCPD's single-precision one
+(:func:`~driftlab.learners.expf.exp32`), of the log predictives less their maximum over the
+stream's runs; the logarithms are Cephes' double-precision ``log`` written out
+(:func:`~driftlab.learners.log64.log64`) so that the fused step
+(:mod:`driftlab.learners.bocpd_t_kernel`) computes them four to a vector, operation for
+operation; the two steps are tested equal.  A stream whose weights under-flow is weighed in
+log space, as in ``bocpd``.
+
+>>> learner = StudentBOCPD()
+>>> for k, e in enumerate([0.1, -0.2, 0.1, 0.0, 0.2, -0.1, 6.0, 6.2, 5.8, 6.1]):
+...     c = learner.update([[e, 0.1 * (-1) ** k]])
+>>> round(float(learner.run_length[0]), 1)        # the run since the change: 4 samples
+3.9
+>>> round(float(c[0, 0]), 2)                      # their mean, 6.03, a quarter sample (κ₀) towards 0
+5.69
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from driftlab.learners.bocpd import BOCPD, TINY
+from driftlab.learners.expf import exp32
+from driftlab.learners.log64 import log64
+from driftlab.learners.noise_scale import update_noise_scale, use_fused
+from driftlab.learners.stateful import Layout
+from driftlab.validate import check_number
+
+
+class StudentBOCPD(BOCPD):
+    """BOCPD with a Normal–Gamma model per segment: its mean and its noise learned, Student-t predictions.
+
+    Args:
+        hazard: the probability per sample that a new segment starts (1 / the expected
+            segment length).
+        slots: run lengths kept, the most probable ones (the truncation that bounds the cost per step).
+        prior_sd: how far from the current estimate a new segment's mean may be, in the segment's
+            noise standard deviations (``κ₀ = 1/prior_sd²``).
+        prior_dof: the weight of a new segment's prior on its noise variance, in samples
+            (``2α₀``: the degrees of freedom of a new run's Student-t predictive).
+        noise_sd: the noise standard deviation the prior of a new segment's noise is centred on,
+            in the errors' unit; ``None``: the online estimate.
+        memory: samples the online noise estimate averages (:mod:`driftlab.learners.noise_scale`).
+    """
+
+    name = "bocpd-t"
+
+    def __init__(self, hazard: float = 0.01, slots: int = 4, prior_sd: float = 2.0, prior_dof: float = 2.0,
+                 noise_sd: float | None = None, memory: int = 30) -> None:
+        super().__init__(hazard=hazard, slots=slots, prior_sd=prior_sd, noise_sd=noise_sd, memory=memory)
+        self.prior_dof = check_number("prior_dof", prior_dof, low=0.0, low_open=True)
+        self._alpha = 0.5 * self.prior_dof
+        # A(0) = 2 [log Γ(α₀ + ½) − log Γ(α₀)] + log(κ₀/(κ₀ + 1)): a new run's
+        self._a0 = 2.0 * (math.lgamma(self._alpha + 0.5) - math.lgamma(self._alpha)) \
+            + math.log(self._kappa / (self._kappa + 1.0))
+
+    def params(self) -> dict[str, Any]:
+        return {"hazard": self.hazard, "slots": self.slots, "prior_sd": self.prior_sd, "prior_dof": self.prior_dof,
+                "noise_sd": self.noise_sd, "memory": self.memory}
+
+    def _layout(self) -> Layout:
+        # BOCPD's (w, n = κ, m) and per run β (axis-first, (slots, 2) + batch), log(β_x β_y) and A(n);
+        # until a stream's first difference β holds only its samples' part (its prior is added then)
+        k = self.slots
+        return {**super()._layout(), "b": ((k, 2), ()), "logb": ((k,), ()), "a": ((k,), ())}
+
+    def _initialise(self, state: dict[str, np.ndarray]) -> None:
+        super()._initialise(state)
+        state["a"][...] = self._a0
+
+    def _step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
+              state: dict[str, np.ndarray]) -> None:
+        work = self._work
+        if use_fused(count.size) and errors.flags.c_contiguous and correction.flags.c_contiguous \
+                and self._fused_step(errors, count, correction, state):
+            return
+        e = work("e", (2,) + count.shape)
+        e[...] = np.moveaxis(errors, -1, 0)  # (2,) + batch
+        low = count.min() if count.size else -1  # -1: no streams
+        if self.noise_sd is None:
+            r = update_noise_scale(e, count, state["last"], state["dvar"], self.memory, out=work("r", e.shape))
+        else:
+            r = np.full(e.shape, self.noise_sd**2)
+        prior = r * self._alpha  # β₀ of a new run, per axis
+        w, n, m, b, logb = state["w"], state["n"], state["m"], state["b"], state["logb"]
+        if low in (0, 1):  # at a stream's first difference every run's β gets its prior
+            second = count == 1
+            b[...] = np.where(second[None], b + prior[None], b)
+            logb[...] = np.where(second, log64(b[:, 0] * b[:, 1]), logb)
+        # 1. the log predictive of the sample under each run (both axes), less its maximum over the runs
+        grow = 1.0 / (n + 1.0)
+        f = n * grow  # κ/(κ + 1)
+        d = e - m  # (slots, 2) + batch
+        b_next = b + d * d * (f * 0.5)[:, None]  # β' = β + κ (e − m)²/(2κ')
+        with np.errstate(over="ignore"):  # errors beyond ~1e77: the log saturates at log 2^1024, in both steps
+            log_next = log64(b_next[:, 0] * b_next[:, 1])
+        alpha = (n - self._kappa) * 0.5 + self._alpha
+        logp = state["a"] + alpha * logb - (alpha + 0.5) * log_next
+        if low == 0:
+            logp = np.where(count == 0, 0.0, logp)  # one run, and no prior on its noise yet
+        logp -= logp.max(axis=0)
+        pred = exp32(logp.astype(np.float32)).astype(np.float64)
+        fresh = w * pred
+        total = fresh.sum(axis=0)
+        if not total.min(initial=np.inf) > TINY:  # the probable runs predicted it hopelessly: in log space
+            lost = ~(total > TINY)
+            with np.errstate(divide="ignore"):
+                logw = np.log(w[:, lost]) + logp[:, lost]
+            logw -= logw.max(axis=0)
+            fresh[:, lost] = np.exp(logw)
+            total = fresh.sum(axis=0)
+        w[...] = fresh * (1.0 / total)
+        # 2. every run grows by the sample
+        state["a"][...] = log64(alpha * alpha * n / (n + 2.0)) - state["a"]
+        n += 1.0
+        m += d * grow[:, None]
+        b[...] = b_next
+        logb[...] = log_next
+        estimate = np.einsum("k...,ka...->a...", w, m, out=work("estimate", e.shape))
+        np.moveaxis(correction, -1, 0)[...] = estimate
+        # 3. a new run in the least probable's place (BOCPD's pruning); before a stream's first
+        #    difference its noise prior is left to be added then
+        w *= 1.0 - self.hazard
+        if count.size == 0:
+            return
+        b_new = prior if low > 0 else np.where(count == 0, 0.0, prior)
+        self._prune(w, [(n, self._kappa), (m, estimate[None]), (b, b_new[None]),
+                        (logb, log64(b_new[0] * b_new[1])[None]), (state["a"], self._a0)])
+
+    def _fused_step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
+                    state: dict[str, np.ndarray]) -> bool:
+        """The whole step by one fused call (:func:`driftlab.learners.bocpd_t_kernel.step`); ``False``,
+        with nothing done, when a stream takes its first or second error (the reference's cases)."""
+        import driftlab.learners.bocpd_t_kernel as bocpd_t_kernel
+
+        streams = count.size
+        flat, per_run, per_axis = (2, streams), (self.slots, streams), (self.slots, 2, streams)
+        block = min(streams, bocpd_t_kernel.BLOCK)
+        per_block = (self.slots, block)
+        work = self._work
+        if self.noise_sd is None:
+            last, dvar, noise_var = state["last"].reshape(flat), state["dvar"].reshape(flat), -1.0
+        else:
+            last = dvar = work("r", flat)  # unused
+            noise_var = self.noise_sd**2
+        return bocpd_t_kernel.step(
+            errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory, noise_var,
+            state["w"].reshape(per_run), state["n"].reshape(per_run), state["m"].reshape(per_axis),
+            state["b"].reshape(per_axis), state["logb"].reshape(per_run), state["a"].reshape(per_run), self.hazard,
+            self._kappa, self._alpha, self._a0, TINY, correction.reshape(streams, 2), work("e", flat), work("r", flat),
+            work("grow", per_block), work("logp", per_block), work("u", per_block),
+            work("exponent", per_block, np.float32), work("b_next", (self.slots, 2, block)),
+            work("log_next", per_block),
+            work("scratch", (bocpd_t_kernel.SCRATCH_ROWS, block)))

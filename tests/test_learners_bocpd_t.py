@@ -1,0 +1,159 @@
+"""The Student-t BOCPD (driftlab.learners.bocpd_t): the contract in non-default configurations, the
+exact Adams–MacKay recursion it truncates, the behaviour it is for (re-learning after a change, a
+segment's own noise), and its fused kernel against the NumPy reference.
+
+Tolerances are standard errors with fixed seeds, as in test_learners_new.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from driftlab.kernel import use_kernel
+from driftlab.learners import StudentBOCPD, make_learner
+from driftlab.learners.checks import check_learner
+from driftlab.learners.log64 import log64
+
+REPS = 1000
+
+
+@pytest.fixture
+def small_batches_fused(monkeypatch):
+    """The kernels run from the first stream on (by default only from FUSED_MIN_STREAMS)."""
+    from driftlab.learners import noise_scale
+
+    monkeypatch.setattr(noise_scale, "FUSED_MIN_STREAMS", 1)
+
+
+@pytest.mark.parametrize("learner", [StudentBOCPD(slots=2), StudentBOCPD(noise_sd=0.5),
+                                     StudentBOCPD(prior_sd=1.0, prior_dof=6.0, memory=5)], ids=repr)
+def test_keeps_the_contract(learner):
+    check_learner(learner)
+
+
+def _exact(errors: np.ndarray, hazard: float, kappa0: float, alpha0: float, noise_sd: float) -> np.ndarray:
+    """Adams & MacKay's recursion over every run length, one stream ``(T, 2)``: the Normal–Gamma
+    posterior of each run, its Student-t predictive by scipy; a new run's prior centred on the estimate."""
+    stats = pytest.importorskip("scipy.stats")
+    w = np.array([1.0])
+    kappa, alpha = np.array([kappa0]), np.array([alpha0])
+    m, beta = np.zeros((1, 2)), np.full((1, 2), alpha0 * noise_sd**2)
+    out = []
+    for t, e in enumerate(errors):
+        if t > 0:
+            scale = np.sqrt(beta * ((kappa + 1) / (alpha * kappa))[:, None])
+            logp = stats.t.logpdf(e, df=2 * alpha[:, None], loc=m, scale=scale).sum(axis=1)
+            w = w * np.exp(logp - logp.max())
+            w /= w.sum()
+        beta = beta + (kappa / (2 * (kappa + 1)))[:, None] * (e - m) ** 2
+        m = m + (e - m) / (kappa + 1)[:, None]
+        kappa, alpha = kappa + 1, alpha + 0.5
+        estimate = w @ m
+        out.append(estimate)
+        w = np.append(w * (1 - hazard), hazard)
+        kappa, alpha = np.append(kappa, kappa0), np.append(alpha, alpha0)
+        m, beta = np.vstack([m, estimate]), np.vstack([beta, np.full(2, alpha0 * noise_sd**2)])
+    return np.array(out)
+
+
+def test_untruncated_it_is_the_exact_run_length_recursion():
+    """With a slot for every run length the learner is Adams & MacKay's recursion exactly (to the
+    single-precision exponential of its weights, 1e-7), through a change of mean and of noise."""
+    rng = np.random.default_rng(3)
+    errors = np.concatenate([rng.normal([1.0, -2.0], 2.0, (6, 3, 2)), rng.normal([6.0, 0.0], 0.3, (6, 3, 2))])
+    learner = StudentBOCPD(hazard=0.05, slots=len(errors) + 1, prior_sd=1.5, prior_dof=3.0, noise_sd=1.2)
+    got = learner.update_sequence(errors)
+    for s in range(3):
+        expected = _exact(errors[:, s], 0.05, 1 / 1.5**2, 1.5, 1.2)
+        np.testing.assert_allclose(got[:, s], expected, rtol=1e-6, atol=1e-6)
+
+
+def test_relearns_within_a_few_samples_after_a_change():
+    """100 samples of N(0, 1), then a step of 5 σ: before it the spread of the correction is near
+    σ/√100 (a long average); 5 samples after it the correction is within 1.5 σ of the new mean on
+    both axes on nearly every stream (the mean of 5 samples is with probability 0.998)."""
+    rng = np.random.default_rng(6)
+    e = rng.normal(0.0, 1.0, (110, REPS, 2))
+    e[100:] += 5.0
+    learner = StudentBOCPD().reset(REPS)
+    trace = learner.update_sequence(e)
+    assert np.all(trace[99].std(axis=0, ddof=1) < 1.5 / np.sqrt(100))
+    assert (np.abs(trace[104] - 5.0) < 1.5).all(axis=-1).mean() > 0.95
+    assert np.median(learner.run_length) < 12 and np.median(learner.run_length) > 8
+
+
+def test_learns_each_segments_noise():
+    """A segment of noise (3, 0.5) then one of (1, 2) (and another mean): the most probable run's
+    noise variance ``β/α`` is each segment's, within 15 % (the spread of a variance of n samples is
+    √(2/n): 8 % at 300; the prior, centred on the last segment's noise, weighs as 2 of them)."""
+    rng = np.random.default_rng(7)
+    first = rng.normal([0.0, 0.0], [3.0, 0.5], (300, 200, 2))
+    second = rng.normal([8.0, -3.0], [1.0, 2.0], (300, 200, 2))
+    learner = StudentBOCPD().reset(200)
+    for segment, sd in ((first, [3.0, 0.5]), (second, [1.0, 2.0])):
+        learner.update_sequence(segment)
+        state = learner._state
+        best = state["w"].argmax(axis=0)
+        alpha = learner._alpha + 0.5 * (state["n"] - learner._kappa)
+        noise = np.take_along_axis(state["b"] / alpha[:, None], best[None, None], axis=0)[0]
+        assert np.median(state["n"].max(axis=0)) > 250
+        np.testing.assert_allclose(np.median(noise, axis=-1), np.square(sd), rtol=0.15)
+
+
+def test_a_sample_off_every_probable_run_is_weighed_in_log_space_and_leaves_the_others_alike():
+    """With a hazard of 1e-35 the runs that could predict a sample 10⁶ σ off are too improbable for
+    the direct weights (their total under-flows TINY): the step weighs that stream in log space,
+    which gives it a finite correction that follows the sample and the other streams the same ones."""
+    stream = np.random.default_rng(9).normal(0.0, 1.0, (150, 4, 2))
+    plain, far = make_learner("bocpd-t", hazard=1e-35), make_learner("bocpd-t", hazard=1e-35)
+    plain.update_sequence(stream)
+    far.update_sequence(stream)
+    sample = np.random.default_rng(10).normal(0.0, 1.0, (4, 2))
+    jumped = sample.copy()
+    jumped[0] = 1e6
+    expected, got = plain.update(sample), far.update(jumped)
+    np.testing.assert_allclose(got[1:], expected[1:], rtol=1e-12, atol=1e-12)
+    assert np.isfinite(got[0]).all() and (got[0] > 0.5e6).all()
+
+
+@pytest.mark.parametrize("params", [{}, {"slots": 6}, {"noise_sd": 1.5}, {"slots": 2, "prior_dof": 5.0},
+                                    {"hazard": 1e-35}],
+                         ids=["default", "slots-6", "known-noise", "slots-2", "log-space"])
+def test_the_fused_kernel_gives_the_numpy_references_results(params, small_batches_fused):
+    """Through steps of mean and of noise, a wild sample, samples 10⁶ and 10¹⁵⁰ off (with a hazard of
+    1e-35: in log space) and streams out of step after masked updates: the same corrections."""
+    rng = np.random.default_rng(12)
+    errors = rng.normal([2.0, -1.0], 1.5, (200, 40, 2))
+    errors[100:, :20] = rng.normal([8.0, -4.0], 0.3, (100, 20, 2))
+    errors[150, 3] += 40.0
+    errors[170, 5] = 1e6
+    errors[180, 6] = 1e150
+    masks = [None if t % 3 or not 60 < t < 120 else rng.random(40) < 0.7 for t in range(200)]
+    out = {}
+    for kernel in ("numpy", "numba"):
+        with use_kernel(kernel):
+            learner = make_learner("bocpd-t", **params).reset(40)
+            out[kernel] = np.array([learner.update(e, mask=m) for e, m in zip(errors, masks)])
+    np.testing.assert_allclose(out["numba"], out["numpy"], rtol=1e-12, atol=1e-12)
+    assert np.isfinite(out["numba"]).all()
+
+
+def test_the_logarithm_is_within_an_ulp_and_the_fused_one_is_the_references_bit_for_bit():
+    import numba
+
+    from driftlab.learners.bocpd_t_kernel import log64 as fused_log64
+
+    @numba.njit
+    def fused(x, out):
+        for i in range(x.size):
+            out[i] = fused_log64(x[i])
+
+    rng = np.random.default_rng(17)
+    x = np.concatenate([np.exp(rng.uniform(-700.0, 700.0, 5000)), 1.0 + rng.random(2000) * 1e-6,
+                        [1.0, 2.0, 0.5, np.sqrt(0.5), np.nextafter(np.sqrt(0.5), 1.0), 2.2250738585072014e-308]])
+    ours = log64(x)
+    got = np.empty_like(x)
+    fused(x, got)
+    np.testing.assert_array_equal(got.view(np.int64), ours.view(np.int64))
+    assert np.all(np.abs(ours - np.log(x)) <= np.spacing(np.abs(np.log(x))) + 1e-300)
