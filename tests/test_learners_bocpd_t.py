@@ -139,6 +139,26 @@ def test_the_fused_kernel_gives_the_numpy_references_results(params, small_batch
     assert np.isfinite(out["numba"]).all()
 
 
+def test_the_fused_steps_run_table_gives_the_recurrences_values_bit_for_bit(monkeypatch, small_batches_fused):
+    """The fused step looks ``A`` and ``1/(κ + 1)`` up by run length; with a table of 16 runs the
+    longer runs' rows take the recurrence: the same corrections to the bit, and the reference's to
+    rounding."""
+    import driftlab.learners.bocpd_t_kernel as bocpd_t_kernel
+
+    rng = np.random.default_rng(5)
+    errors = rng.normal([2.0, -1.0], 1.5, (80, 30, 2))
+    errors[40:, :10] += 6.0
+    out = {}
+    for label, kernel, table_max in (("table", "numba", None), ("short", "numba", 16), ("numpy", "numpy", None)):
+        if table_max is not None:
+            monkeypatch.setattr(bocpd_t_kernel, "TABLE_MAX", table_max)
+        with use_kernel(kernel):
+            learner = make_learner("bocpd-t", prior_sd=5.0).reset(30)  # κ₀ = 0.04, not a binary fraction
+            out[label] = np.array([learner.update(e) for e in errors])
+    np.testing.assert_array_equal(out["short"].view(np.int64), out["table"].view(np.int64))
+    np.testing.assert_allclose(out["table"], out["numpy"], rtol=1e-12, atol=1e-12)
+
+
 def test_the_logarithm_is_within_an_ulp_and_the_fused_one_is_the_references_bit_for_bit():
     import numba
 

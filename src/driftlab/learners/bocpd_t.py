@@ -48,7 +48,10 @@ scenarios it is about as good as ``bocpd`` (``docs/decisions.md``, decision 31).
 stream's runs; the logarithms are Cephes' double-precision ``log`` written out
 (:func:`~driftlab.learners.log64.log64`) so that the fused step
 (:mod:`driftlab.learners.bocpd_t_kernel`) computes them four to a vector, operation for
-operation; the two steps are tested equal.  A stream whose weights under-flow is weighed in
+operation; the two steps are tested equal.  The fused step looks a run's ``A`` and
+``1/(κ + 1)`` up by its length in a table of the reference's values (computed once, as long as
+the longest stream up to 32,768 samples; longer runs take the recurrence), which saves a
+logarithm and a division per run and step.  A stream whose weights under-flow is weighed in
 log space, as in ``bocpd``.
 
 >>> learner = StudentBOCPD()
@@ -101,6 +104,7 @@ class StudentBOCPD(BOCPD):
         # A(0) = 2 [log Γ(α₀ + ½) − log Γ(α₀)] + log(κ₀/(κ₀ + 1)): a new run's
         self._a0 = 2.0 * (math.lgamma(self._alpha + 0.5) - math.lgamma(self._alpha)) \
             + math.log(self._kappa / (self._kappa + 1.0))
+        self._run_table: np.ndarray | None = None  # the fused step's (bocpd_t_kernel.run_table)
 
     def params(self) -> dict[str, Any]:
         return {"hazard": self.hazard, "slots": self.slots, "prior_sd": self.prior_sd, "prior_dof": self.prior_dof,
@@ -186,6 +190,12 @@ class StudentBOCPD(BOCPD):
         block = min(streams, bocpd_t_kernel.BLOCK)
         per_block = (self.slots, block)
         work = self._work
+        # A and 1/(κ + 1) by run length, up to the longest run after this step and its next A
+        longest = min(int(count.max(initial=0)) + 2, bocpd_t_kernel.TABLE_MAX)
+        table = self._run_table
+        if table is None or table.shape[1] < longest:
+            length = min(max(256, 1 << (longest - 1).bit_length()), bocpd_t_kernel.TABLE_MAX)
+            table = self._run_table = bocpd_t_kernel.run_table(length, self._kappa, self._alpha, self._a0)
         if self.noise_sd is None:
             last, dvar, noise_var = state["last"].reshape(flat), state["dvar"].reshape(flat), -1.0
         else:
@@ -195,8 +205,8 @@ class StudentBOCPD(BOCPD):
             errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory, noise_var,
             state["w"].reshape(per_run), state["n"].reshape(per_run), state["m"].reshape(per_axis),
             state["b"].reshape(per_axis), state["logb"].reshape(per_run), state["a"].reshape(per_run), self.hazard,
-            self._kappa, self._alpha, self._a0, TINY, correction.reshape(streams, 2), work("e", flat), work("r", flat),
-            work("grow", per_block), work("logp", per_block), work("u", per_block),
+            self._kappa, self._alpha, self._a0, TINY, correction.reshape(streams, 2), table, work("e", flat),
+            work("r", flat), work("grow", per_block), work("logp", per_block), work("u", per_block),
             work("exponent", per_block, np.float32), work("b_next", (self.slots, 2, block)),
-            work("log_next", per_block),
+            work("log_next", per_block), work("a_next", per_block),
             work("scratch", (bocpd_t_kernel.SCRATCH_ROWS, block)))
