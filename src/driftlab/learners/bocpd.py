@@ -104,21 +104,33 @@ class BOCPD(ArrayLearner):
         state["w"][0] = 1.0  # one run, begun before the first sample, prior centred on 0
         state["n"][...] = self._kappa
 
-    def _step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
-              state: dict[str, np.ndarray]) -> None:
+    def _begin(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
+               state: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """The start of a step: ``None`` if the fused step did the whole of it; else the errors
+        axis-first ``e``, the noise variance ``r`` (both ``(2,) + batch``; the online estimate taken
+        in, or ``noise_sd²``) and the least count of the streams (−1 if there are none)."""
         work = self._work
         if use_fused(count.size) and errors.flags.c_contiguous and correction.flags.c_contiguous \
                 and self._fused_step(errors, count, correction, state):
-            return
+            return None
         e = work("e", (2,) + count.shape)
         e[...] = np.moveaxis(errors, -1, 0)  # (2,) + batch
-        low = count.min() if count.size else -1  # -1: no streams
+        low = int(count.min()) if count.size else -1  # -1: no streams
         if self.noise_sd is None:
             r = update_noise_scale(e, count, state["last"], state["dvar"], self.memory, out=work("r", e.shape))
-            if low == 0:
-                r = np.where(count == 0, 1.0, r)  # one run only: its weight does not need r
         else:
             r = np.full(e.shape, self.noise_sd**2)
+        return e, r, low
+
+    def _step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
+              state: dict[str, np.ndarray]) -> None:
+        begun = self._begin(errors, count, correction, state)
+        if begun is None:
+            return
+        e, r, low = begun
+        work = self._work
+        if low == 0 and self.noise_sd is None:
+            r = np.where(count == 0, 1.0, r)  # one run only: its weight does not need r
         inv_r = np.divide(1.0, r, out=r)
         w, n, m = state["w"], state["n"], state["m"]
         slots = (self.slots,) + count.shape

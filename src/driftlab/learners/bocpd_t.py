@@ -73,7 +73,6 @@ import numpy as np
 from driftlab.learners.bocpd import BOCPD, TINY
 from driftlab.learners.expf import exp32
 from driftlab.learners.log64 import log64
-from driftlab.learners.noise_scale import update_noise_scale, use_fused
 from driftlab.learners.stateful import Layout
 from driftlab.validate import check_number
 
@@ -122,17 +121,11 @@ class StudentBOCPD(BOCPD):
 
     def _step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
               state: dict[str, np.ndarray]) -> None:
-        work = self._work
-        if use_fused(count.size) and errors.flags.c_contiguous and correction.flags.c_contiguous \
-                and self._fused_step(errors, count, correction, state):
+        begun = self._begin(errors, count, correction, state)
+        if begun is None:
             return
-        e = work("e", (2,) + count.shape)
-        e[...] = np.moveaxis(errors, -1, 0)  # (2,) + batch
-        low = count.min() if count.size else -1  # -1: no streams
-        if self.noise_sd is None:
-            r = update_noise_scale(e, count, state["last"], state["dvar"], self.memory, out=work("r", e.shape))
-        else:
-            r = np.full(e.shape, self.noise_sd**2)
+        e, r, low = begun
+        work = self._work
         prior = r * self._alpha  # β₀ of a new run, per axis
         w, n, m, b, logb = state["w"], state["n"], state["m"], state["b"], state["logb"]
         if low in (0, 1):  # at a stream's first difference every run's β gets its prior
