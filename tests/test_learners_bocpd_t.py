@@ -101,22 +101,6 @@ def test_learns_each_segments_noise():
         np.testing.assert_allclose(np.median(noise, axis=-1), np.square(sd), rtol=0.15)
 
 
-def test_a_sample_off_every_probable_run_is_weighed_in_log_space_and_leaves_the_others_alike():
-    """With a hazard of 1e-35 the runs that could predict a sample 10⁶ σ off are too improbable for
-    the direct weights (their total under-flows TINY): the step weighs that stream in log space,
-    which gives it a finite correction that follows the sample and the other streams the same ones."""
-    stream = np.random.default_rng(9).normal(0.0, 1.0, (150, 4, 2))
-    plain, far = make_learner("bocpd-t", hazard=1e-35), make_learner("bocpd-t", hazard=1e-35)
-    plain.update_sequence(stream)
-    far.update_sequence(stream)
-    sample = np.random.default_rng(10).normal(0.0, 1.0, (4, 2))
-    jumped = sample.copy()
-    jumped[0] = 1e6
-    expected, got = plain.update(sample), far.update(jumped)
-    np.testing.assert_allclose(got[1:], expected[1:], rtol=1e-12, atol=1e-12)
-    assert np.isfinite(got[0]).all() and (got[0] > 0.5e6).all()
-
-
 @pytest.mark.parametrize("params", [{}, {"slots": 6}, {"noise_sd": 1.5}, {"slots": 2, "prior_dof": 5.0},
                                     {"hazard": 1e-35}],
                          ids=["default", "slots-6", "known-noise", "slots-2", "log-space"])

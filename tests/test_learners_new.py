@@ -217,14 +217,15 @@ def test_bocpd_knows_when_its_segment_began():
     assert np.median(learner.run_length) < 5 and learner.change_probability.mean() > 0.9
 
 
-@pytest.mark.parametrize("name", ["kalman", "bocpd"])
-def test_a_sample_off_every_hypothesis_is_weighed_in_log_space_and_leaves_the_others_alike(name):
+@pytest.mark.parametrize(("name", "params"), [("kalman", {}), ("bocpd", {}), ("bocpd-t", {"hazard": 1e-35})])
+def test_a_sample_off_every_hypothesis_is_weighed_in_log_space_and_leaves_the_others_alike(name, params):
     """A sample 10⁶ σ off underflows every drift level's (run length's) likelihood: the step then
     weighs them by log-likelihoods less their maximum, which gives the other streams the same
     corrections as the direct likelihoods (up to rounding) and the far stream a finite one that
-    follows the sample."""
+    follows the sample.  (bocpd-t's Student-t predictives have heavy tails: with a hazard of 1e-35
+    the runs that could predict such a sample are improbable enough for its total to under-flow.)"""
     stream = np.random.default_rng(9).normal(0.0, 1.0, (150, 4, 2))
-    plain, far = make_learner(name), make_learner(name)
+    plain, far = make_learner(name, **params), make_learner(name, **params)
     plain.update_sequence(stream)
     far.update_sequence(stream)
     sample = np.random.default_rng(10).normal(0.0, 1.0, (4, 2))
