@@ -186,17 +186,21 @@ class BOCPD(ArrayLearner):
         streams = count.size
         flat, per_run = (2, streams), (self.slots, streams)
         work = self._work
-        if self.noise_sd is None:
-            last, dvar, noise_var = state["last"].reshape(flat), state["dvar"].reshape(flat), -1.0
-        else:
-            last = dvar = work("r", flat)  # unused
-            noise_var = self.noise_sd**2
+        last, dvar, noise_var = self._noise_args(state, flat)
         return bocpd_kernel.step(errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory,
                                  noise_var, state["w"].reshape(per_run), state["n"].reshape(per_run),
                                  state["m"].reshape((self.slots, 2, streams)), self.hazard, self._kappa, TINY,
                                  correction.reshape(streams, 2), work("e", flat), work("r", flat),
                                  work("step", per_run), work("pred", per_run), work("pred32", per_run, np.float32),
                                  work("scratch", (bocpd_kernel.SCRATCH_ROWS, streams)))
+
+    def _noise_args(self, state: dict[str, np.ndarray], flat: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:
+        """The fused steps' noise arguments ``(last, dvar, noise_var)``: the online estimate's state,
+        flat, and −1; or, with ``noise_sd``, a work array in their place (unused) and ``noise_sd²``."""
+        if self.noise_sd is None:
+            return state["last"].reshape(flat), state["dvar"].reshape(flat), -1.0
+        unused = self._work("r", flat)
+        return unused, unused, self.noise_sd**2
 
     def _prune(self, w: np.ndarray, fresh: list[tuple[np.ndarray, np.ndarray | float]]) -> None:
         """The least probable run of each stream makes way for a new one, its probability added to

@@ -189,11 +189,7 @@ class StudentBOCPD(BOCPD):
         if table is None or table.shape[1] < longest:
             length = min(max(256, 1 << (longest - 1).bit_length()), bocpd_t_kernel.TABLE_MAX)
             table = self._run_table = bocpd_t_kernel.run_table(length, self._kappa, self._alpha, self._a0)
-        if self.noise_sd is None:
-            last, dvar, noise_var = state["last"].reshape(flat), state["dvar"].reshape(flat), -1.0
-        else:
-            last = dvar = work("r", flat)  # unused
-            noise_var = self.noise_sd**2
+        last, dvar, noise_var = self._noise_args(state, flat)
         return bocpd_t_kernel.step(
             errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory, noise_var,
             state["w"].reshape(per_run), state["n"].reshape(per_run), state["m"].reshape(per_axis),

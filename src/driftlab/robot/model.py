@@ -94,20 +94,21 @@ def wrap_deg(angle_deg: ArrayLike) -> NDArray[np.float64]:
 
 def rcs_drift_rad(
     rate_deg_min: ArrayLike, random_walk_deg_sqrt_min: ArrayLike, dt_s: ArrayLike, rng: np.random.Generator,
-    site_name: str = "robot.rcs_walk",
+    site_name: str = "robot.rcs_walk", scale: ArrayLike = 1.0,
 ) -> NDArray[np.float64]:
     """Change of the RCS-to-arena offset over ``dt_s`` seconds, radians (thesis §1, §6.3.2).
 
-    ``Δoffset = radians(rate·dt/60 + walk·√(dt/60)·Z)`` with ``Z ~ N(0, 1)``: a deterministic
-    drift (deg/min) plus a random walk (deg/√min); positive is clockwise on the screen.  The
-    arguments broadcast against each other; one standard normal is drawn per element (from the
-    draw site ``site_name`` of counter-based streams).
+    ``Δoffset = radians(c·rate·dt/60 + c·walk·√(dt/60)·Z)`` with ``Z ~ N(0, 1)``: a deterministic
+    drift (deg/min) plus a random walk (deg/√min), both scaled by the floor's share ``c``
+    (``scale``, :attr:`Surface.rcs_drift_scale <driftlab.robot.params.Surface>`); positive is
+    clockwise on the screen.  The arguments broadcast against each other; one standard normal is
+    drawn per element (from the draw site ``site_name`` of counter-based streams).
     """
-    arrays = (np.asarray(a, dtype=float) for a in (rate_deg_min, random_walk_deg_sqrt_min, dt_s))
-    rate, walk, dt = np.broadcast_arrays(*arrays)
+    arrays = (np.asarray(a, dtype=float) for a in (rate_deg_min, random_walk_deg_sqrt_min, dt_s, scale))
+    rate, walk, dt, c = np.broadcast_arrays(*arrays)
     minutes = dt / 60.0
     z = rng.standard_normal(rate.shape, **site(rng, site_name))
-    return np.radians(rate * minutes + walk * np.sqrt(minutes) * z)
+    return np.radians(rate * c * minutes + walk * c * np.sqrt(minutes) * z)
 
 
 class SpheroModel:
@@ -362,9 +363,8 @@ class SpheroModel:
         ds = np.where(self._alive, 0.5 * (v_old + self._v) * rolling_s, 0.0) * self._ground_fraction()
 
         # 5. RCS drift
-        scale = f["rcs_drift_scale"]
-        self._offset += rcs_drift_rad(self._drift_rate * scale, r["rcs_random_walk_deg_sqrt_min"] * scale, dt_s,
-                                      self._rng)
+        self._offset += rcs_drift_rad(self._drift_rate, r["rcs_random_walk_deg_sqrt_min"], dt_s, self._rng,
+                                      scale=f["rcs_drift_scale"])
 
         # 6. heading: proportional yaw controller on the gyro heading, plus the wheel mismatch
         error_rad = np.radians(wrap_deg(self._command_deg - np.degrees(self._psi - self._offset)))

@@ -151,11 +151,8 @@ def straight_drive_experiments(
         rate = np.clip(rate + params.rcs_drift_sd_deg_min * rng.spawn(1)[0].standard_normal(experiments), -60, 60)
     # RCS offset at the start of run k: the drift over k run intervals (0 for the first run).
     # (The robot waits on the floor between runs: the floor scales the drift there as while rolling.)
-    scale = surface.rcs_drift_scale
-    drift = rcs_drift_rad(
-        rate[:, None] * scale, params.rcs_random_walk_deg_sqrt_min * scale,
-        np.full((experiments, runs - 1), run_interval_s), rng
-    )
+    drift = rcs_drift_rad(rate[:, None], params.rcs_random_walk_deg_sqrt_min,
+                          np.full((experiments, runs - 1), run_interval_s), rng, scale=surface.rcs_drift_scale)
     heading_rad = np.concatenate((np.zeros((experiments, 1)), np.cumsum(drift, axis=1)), axis=1)
 
     robots = [replace(params, rcs_drift_deg_min=float(r), rcs_drift_sd_deg_min=0.0) for r in rate for _ in range(runs)]
