@@ -45,6 +45,10 @@ WARN = 4  # rosgraph_msgs/Log level
 #: A robot is at rest when its camera positions over this many simulated seconds lie within
 #: ``STILL_PX`` of each other (the simulated camera's noise: 1 px per axis; 0 without noise).
 STILL_WINDOW_S, STILL_PX = 2.0, 8.0
+#: At rest: the medians of its first and last second of frames differ by less than this (each a median
+#: of 30 frames of 1 px noise: their difference has a standard deviation of 0.32 px, so 1.5 px is
+#: 4.7 σ), and no frame lies farther than this from the median of all (6 σ).
+DRIFT_PX, OUTLIER_PX = 1.5, 6.0
 
 
 def saved_model(models, robot, floor):
@@ -208,6 +212,25 @@ def at_rest_from(probe: Probe, ns: str, after_s: float, still_px: float = STILL_
     return start if np.ptp(position[time_s >= start], axis=0).max() < still_px else None
 
 
+def assert_still(time_s: np.ndarray, position: np.ndarray, from_s: float) -> None:
+    """The robot did not move from ``from_s`` on, but for the camera's noise (1 px per axis): the
+    medians of its first and its last simulated second of frames agree to :data:`DRIFT_PX` (a robot
+    creeping by more than that shows), and no frame is more than :data:`OUTLIER_PX` from the median
+    of them all (a jump).
+
+    Not the range of every frame: the probe records until the graph has stopped, often a thousand
+    frames after the rest began, and the range of a thousand 1 px Gaussian samples exceeds 8 px in
+    about one run in two hundred per axis (it once failed CI so)."""
+    still = position[time_s >= from_s]
+    t = time_s[time_s >= from_s]
+    assert t[-1] - t[0] >= STILL_WINDOW_S, f"only {t[-1] - t[0]:.1f} s at rest"  # wait_at_rest waits 3
+    first, last = still[t <= t[0] + 1.0], still[t >= t[-1] - 1.0]
+    drift_px = np.abs(np.median(last, axis=0) - np.median(first, axis=0)).max()
+    assert drift_px < DRIFT_PX, f"moved {drift_px:.2f} px while at rest"
+    off_px = np.abs(still - np.median(still, axis=0)).max()
+    assert off_px < OUTLIER_PX, f"a frame {off_px:.2f} px off the rest position"
+
+
 def wait_at_rest(probe: Probe, ns: str, after_s: float, still_px: float = STILL_PX) -> float:
     """Wait until robot ``ns`` is at rest after ``after_s`` and a further simulated second has
     passed; the time from which it was at rest."""
@@ -351,7 +374,7 @@ def test_graph_learns_saves_and_stops_when_the_controller_is_killed(master, tmp_
 
         # The robot came to rest after the kill and stayed at rest (camera noise: 1 px per axis).
         time_s, position = sim_track(probe, ns)
-        assert np.ptp(position[time_s >= rest_from[robot]], axis=0).max() < STILL_PX
+        assert_still(time_s, position, rest_from[robot])
 
         # Nothing published was lost: the saved learner holds every published sample ...
         saved = learner_from_dict(saved_model(models, robot, "carpet"))
@@ -415,7 +438,7 @@ def test_stopping_the_master_stops_the_robots_and_keeps_every_sample(master, tmp
         probe.stop()
     assert graph.exited()["sphero_calc"] == 0
     time_s, position = sim_track(probe, "sphero_gpr")
-    assert np.ptp(position[time_s >= rest_from], axis=0).max() < STILL_PX  # still, but for camera noise
+    assert_still(time_s, position, rest_from)  # still, but for camera noise
     assert saved["state"]["count"] == [len(probe.messages("/sphero_gpr/correction"))]
 
 
