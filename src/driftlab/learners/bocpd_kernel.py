@@ -21,6 +21,10 @@ scalar by the compiler: it cannot prove them apart):
    selects, not branches (the comparisons are unpredictable), and no select keeps the value of
    the array it is stored to (that becomes a masked store, slow on x86).
 
+Steps 2–4 take the streams in blocks of :data:`BLOCK`, whose work arrays stay in the cache
+between the loops (as :mod:`driftlab.learners.bocpd_t_kernel`'s step; at 10,000 streams the
+kernel alone took 258 against 276 µs whole-length, the same results to the bit).
+
 Elementwise expressions are in the reference's order of operations (and :func:`exp32` is the
 reference's :func:`~driftlab.learners.expf.exp32` operation for operation, in float32); the sums
 over runs may be added in another order than NumPy's ``einsum``, so the two agree to rounding
@@ -45,6 +49,9 @@ from driftlab.learners.expf import C1, C2, LOG2E, LOW, P
 _P0, _P1, _P2, _P3, _P4, _P5 = P
 _HALF, _ONE = np.float32(0.5), np.float32(1.0)
 _TWO_M32 = np.float32(2.0**-32)
+#: Streams per block (:func:`step`'s work arrays hold one block; also
+#: :mod:`driftlab.learners.bocpd_t_kernel`'s).
+BLOCK = 256
 #: The rows of :func:`step`'s ``scratch``: the total, ``1/r`` (2), the estimate (2), then twice the
 #: least and most probable run's probability and place (as floats).
 _TOTAL, _INV_R, _EST, _FIND = 0, 1, 3, 5
@@ -81,23 +88,36 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, t
     error (the reference's case).  ``errors``, ``correction`` ``(N, 2)``; ``count`` ``(N,)``;
     ``last``, ``dvar`` ``(2, N)`` the noise estimate's state, unused if ``noise_var > 0`` (a known
     noise variance); ``w``, ``n`` ``(slots, N)``, ``m`` ``(slots, 2, N)`` the runs.  Work arrays:
-    ``e``, ``r`` ``(2, N)``; ``grow``, ``u`` ``(slots, N)``; ``exponent`` ``(slots, N)`` float32;
-    ``scratch`` ``(SCRATCH_ROWS, N)``."""
-    slots, streams = w.shape
+    ``e``, ``r`` ``(2, N)``; for a block of ``B`` streams: ``grow``, ``u`` ``(slots, B)``,
+    ``exponent`` ``(slots, B)`` float32, ``scratch`` ``(SCRATCH_ROWS, B)``."""
+    streams = count.shape[0]
     # 1. the errors axis-first, the noise estimate
     if not prepare(errors, count, last, dvar, memory, noise_var, e, r, 1):
         return False
-    e0, e1 = e[0], e[1]
+    block = grow.shape[1]
+    for start in range(0, streams, block):
+        _block(start, min(block, streams - start), w, n, m, hazard, kappa, tiny, correction, e, r, grow, u, exponent,
+               scratch)
+    return True
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def _block(start, size, w, n, m, hazard, kappa, tiny, correction, e, r, grow, u, exponent,
+           scratch):  # pragma: no cover - compiled
+    """Steps 2–4 for the streams ``start`` to ``start + size`` (the work arrays hold a block, so
+    that they stay in the cache between the loops; the state is taken by slices of its rows)."""
+    slots, stop = w.shape[0], start + size
+    e0, e1 = e[0, start:stop], e[1, start:stop]
     total, inv_r0, inv_r1 = scratch[_TOTAL], scratch[_INV_R], scratch[_INV_R + 1]
     est0, est1 = scratch[_EST], scratch[_EST + 1]
-    r0, r1 = r[0], r[1]
-    for i in range(streams):
+    r0, r1 = r[0, start:stop], r[1, start:stop]
+    for i in range(size):
         inv_r0[i] = 1.0 / r0[i]
         inv_r1[i] = 1.0 / r1[i]
     # 2. the predictive of the sample under each run, times its probability
     for k in range(slots):
-        nk, mk0, mk1, gk, xk = n[k], m[k, 0], m[k, 1], grow[k], exponent[k]
-        for i in range(streams):
+        nk, mk0, mk1, gk, xk = n[k, start:stop], m[k, 0, start:stop], m[k, 1, start:stop], grow[k], exponent[k]
+        for i in range(size):
             g = 1.0 / (nk[i] + 1.0)
             f = nk[i] * g
             d0 = e0[i] - mk0[i]
@@ -105,51 +125,52 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, t
             quad = (d0 * d0 * inv_r0[i] + d1 * d1 * inv_r1[i]) * f
             gk[i] = g
             xk[i] = np.float32(quad * -0.5)
-    flat = exponent.reshape(-1)
-    for i in range(flat.shape[0]):
-        flat[i] = exp32(flat[i])
-    for i in range(streams):
+    for k in range(slots):
+        xk = exponent[k]
+        for i in range(size):
+            xk[i] = exp32(xk[i])
+    for i in range(size):
         total[i] = 0.0
     for k in range(slots):
-        wk, nk, gk, xk, uk = w[k], n[k], grow[k], exponent[k], u[k]
-        for i in range(streams):
+        wk, nk, gk, xk, uk = w[k, start:stop], n[k, start:stop], grow[k], exponent[k], u[k]
+        for i in range(size):
             v = wk[i] * (np.float64(xk[i]) * (nk[i] * gk[i]))
             uk[i] = v
             total[i] += v
     # 3. a sample far off every probable run: weighed in log space
-    for i in range(streams):
+    for i in range(size):
         if not total[i] > tiny:
-            total[i] = _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, i, kappa)
-    for i in range(streams):
+            total[i] = _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, start, i, kappa)
+    for i in range(size):
         total[i] = 1.0 / total[i]
         est0[i] = 0.0
         est1[i] = 0.0
     # 4. the runs' probabilities normalised, the estimate (the runs grown by the sample)
     for k in range(slots):
-        uk = u[k]
-        for i in range(streams):
+        uk, gk = u[k], grow[k]
+        for i in range(size):
             uk[i] = uk[i] * total[i]
         for a in range(2):
-            mka, ea, gk, esta = m[k, a], e[a], grow[k], scratch[_EST + a]
-            for i in range(streams):
+            mka, ea, esta = m[k, a, start:stop], e[a, start:stop], scratch[_EST + a]
+            for i in range(size):
                 esta[i] += uk[i] * (mka[i] + (ea[i] - mka[i]) * gk[i])
-    low = prune_weights(u, hazard, w, 0, streams, scratch, _FIND)
+    low = prune_weights(u, hazard, w, start, size, scratch, _FIND)
     # every run grown, the least probable's place to a new run
     for k in range(slots):
         place = float(k)
-        nk = n[k]
-        for i in range(streams):
+        nk, gk = n[k, start:stop], grow[k]
+        for i in range(size):
             v, lo = nk[i] + 1.0, low[i]
             nk[i] = kappa if lo == place else v
         for a in range(2):
-            mka, ea, gk, esta = m[k, a], e[a], grow[k], scratch[_EST + a]
-            for i in range(streams):
+            mka, ea, esta = m[k, a, start:stop], e[a, start:stop], scratch[_EST + a]
+            for i in range(size):
                 v, x, lo = mka[i] + (ea[i] - mka[i]) * gk[i], esta[i], low[i]
                 mka[i] = x if lo == place else v
-    for i in range(streams):
-        correction[i, 0] = est0[i]
-        correction[i, 1] = est1[i]
-    return True
+    c = correction[start:stop]
+    for i in range(size):
+        c[i, 0] = est0[i]
+        c[i, 1] = est1[i]
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -219,26 +240,28 @@ def prune_weights(u, hazard, w, start, size, scratch, row):  # pragma: no cover 
 
 
 @numba.njit(**JIT_OPTIONS)
-def _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, i, kappa):  # pragma: no cover - compiled
-    """Stream ``i``'s runs weighed in log space (the reference's branch): ``u[:, i]`` gets the
+def _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, start, i, kappa):  # pragma: no cover - compiled
+    """Stream ``start + i``'s runs weighed in log space (the reference's branch): ``u[:, i]`` gets the
     weights relative to the best predicting run — every run with a sample alike when none
-    predicted this one at all.  Returns their total."""
+    predicted this one at all.  Returns their total.  (``inv_r0``, ``inv_r1``, ``grow``, ``u``: the
+    block's, from 0.)"""
     slots = w.shape[0]
+    at = start + i
     best = -np.inf
     for k in range(slots):
-        f = n[k, i] * grow[k, i]
-        d0 = e[0, i] - m[k, 0, i]
-        d1 = e[1, i] - m[k, 1, i]
+        f = n[k, at] * grow[k, i]
+        d0 = e[0, at] - m[k, 0, at]
+        d1 = e[1, at] - m[k, 1, at]
         quad = (d0 * d0 * inv_r0[i] + d1 * d1 * inv_r1[i]) * f
         u[k, i] = -0.5 * quad + math.log(f)
         best = max(best, u[k, i])
     total = 0.0
     for k in range(slots):
-        u[k, i] = w[k, i] * math.exp(u[k, i] - best)
+        u[k, i] = w[k, at] * math.exp(u[k, i] - best)
         total += u[k, i]
     if not total > 0.0:  # every probable run predicted it hopelessly: keep them alike
         total = 0.0
         for k in range(slots):
-            u[k, i] = 1.0 if n[k, i] > kappa else 0.0
+            u[k, i] = 1.0 if n[k, at] > kappa else 0.0
             total += u[k, i]
     return total

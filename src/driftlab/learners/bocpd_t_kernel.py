@@ -47,6 +47,7 @@ from numba import types
 from numba.extending import intrinsic
 
 from driftlab.kernel import JIT_OPTIONS
+from driftlab.learners import bocpd_kernel
 from driftlab.learners.bocpd_kernel import exp32, prepare, prune_weights
 from driftlab.learners.log64 import BIAS, C1, C2, EXPONENT_SHIFT, HALF_EXPONENT, KEEP, SQRT_HALF, P, Q
 
@@ -55,8 +56,8 @@ _Q0, _Q1, _Q2, _Q3, _Q4 = Q
 _EXPONENT_MASK = np.int64(0x7FF)
 _TWO_52, _TWO_52_BITS = 2.0**52, np.int64(0x4330000000000000)
 _BIAS, _BIAS_LOW = float(BIAS), float(BIAS + 1)
-#: Streams per block (:func:`step`'s work arrays hold one block).
-BLOCK = 256
+#: Streams per block (:func:`step`'s work arrays hold one block): BOCPD's.
+BLOCK = bocpd_kernel.BLOCK
 #: The rows of :func:`step`'s ``scratch``: the total, the maximum log predictive, the estimate (2),
 #: ``log(β₀_x β₀_y)`` of a new run, then :func:`~driftlab.learners.bocpd_kernel.prune_weights`'s 8.
 _TOTAL, _BEST, _EST, _LOG_PRIOR, _FIND = 0, 1, 2, 4, 5
