@@ -364,14 +364,12 @@ def test_the_fused_kernels_give_the_numpy_references_results(make, small_batches
 
 @pytest.mark.parametrize("make", [BOCPD, lambda: StudentBOCPD(hazard=1e-35)], ids=["bocpd", "bocpd-t-log-space"])
 def test_the_fused_bocpd_steps_take_the_streams_in_blocks(make, monkeypatch, small_batches_fused):
-    """BOCPD's and bocpd-t's fused steps take the streams in blocks (of 256); in blocks of 16 — 40
+    """BOCPD's and bocpd-t's fused steps take the streams in blocks (``bocpd_kernel.BLOCK``, 256); in blocks of 16 — 40
     streams: two whole blocks and a part — the same corrections as the references', also for
     streams weighed in log space in the first block and in the last."""
     import driftlab.learners.bocpd_kernel as bocpd_kernel
-    import driftlab.learners.bocpd_t_kernel as bocpd_t_kernel
 
     monkeypatch.setattr(bocpd_kernel, "BLOCK", 16)
-    monkeypatch.setattr(bocpd_t_kernel, "BLOCK", 16)
     rng = np.random.default_rng(21)
     errors = rng.normal([2.0, -1.0], 1.5, (200, 40, 2))
     errors[120:, 10:30] += [6.0, -4.0]

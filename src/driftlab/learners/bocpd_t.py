@@ -176,11 +176,12 @@ class StudentBOCPD(BOCPD):
                     state: dict[str, np.ndarray]) -> bool:
         """The whole step by one fused call (:func:`driftlab.learners.bocpd_t_kernel.step`); ``False``,
         with nothing done, when a stream takes its first or second error (the reference's cases)."""
+        import driftlab.learners.bocpd_kernel as bocpd_kernel
         import driftlab.learners.bocpd_t_kernel as bocpd_t_kernel
 
         streams = count.size
         flat, per_run, per_axis = (2, streams), (self.slots, streams), (self.slots, 2, streams)
-        block = min(streams, bocpd_t_kernel.BLOCK)
+        block = min(streams, bocpd_kernel.BLOCK)
         per_block = (self.slots, block)
         work = self._work
         # A and 1/(κ + 1) by run length, up to the longest run after this step and its next A

@@ -28,7 +28,8 @@ loop of :func:`log64` takes about 2.2 ns an element (one of multiplications 0.45
 (scalar loads: the compiler does not vectorise them) about 1 ns (``docs/decisions.md``,
 decision 31).
 
-The streams are taken in blocks of :data:`BLOCK`, whose work arrays stay in the cache.  Choices
+The streams are taken in blocks of :data:`driftlab.learners.bocpd_kernel.BLOCK`, whose work
+arrays stay in the cache.  Choices
 are selects, not branches, as in BOCPD's kernel.
 
 Elementwise expressions are in the reference's order of operations; the sums over runs may be
@@ -47,7 +48,6 @@ from numba import types
 from numba.extending import intrinsic
 
 from driftlab.kernel import JIT_OPTIONS
-from driftlab.learners import bocpd_kernel
 from driftlab.learners.bocpd_kernel import exp32, prepare, prune_weights
 from driftlab.learners.log64 import BIAS, C1, C2, EXPONENT_SHIFT, HALF_EXPONENT, KEEP, SQRT_HALF, P, Q
 
@@ -56,8 +56,6 @@ _Q0, _Q1, _Q2, _Q3, _Q4 = Q
 _EXPONENT_MASK = np.int64(0x7FF)
 _TWO_52, _TWO_52_BITS = 2.0**52, np.int64(0x4330000000000000)
 _BIAS, _BIAS_LOW = float(BIAS), float(BIAS + 1)
-#: Streams per block (:func:`step`'s work arrays hold one block): BOCPD's.
-BLOCK = bocpd_kernel.BLOCK
 #: The rows of :func:`step`'s ``scratch``: the total, the maximum log predictive, the estimate (2),
 #: ``log(β₀_x β₀_y)`` of a new run, then :func:`~driftlab.learners.bocpd_kernel.prune_weights`'s 8.
 _TOTAL, _BEST, _EST, _LOG_PRIOR, _FIND = 0, 1, 2, 4, 5
