@@ -91,6 +91,14 @@ from driftlab.validate import check_number
 
 log = logging.getLogger(__name__)
 
+#: A toy's default time from receiving a command to answering it, s: Bluetooth LE's shortest
+#: connection interval (7.5 ms; a real Sphero answers 60–120 ms later).  Not 0: spherov2's
+#: ``Toy._execute`` queues a packet for its writer thread before ``_wait_packet`` registers the
+#: future its answer resolves, and drops an answer nobody waits for — an emulator that answers at
+#: once can beat the waiter when the calling thread is descheduled right there, and the caller
+#: then waits out spherov2's 10 s (it happened once in CI, on two cores shared with other jobs).
+RESPONSE_DELAY_S = 0.0075
+
 #: The v2 API characteristic: commands are written to it and responses notified from it.
 API_CHARACTERISTIC = "00010002-574f-4f20-5370-6865726f2121"
 #: The anti-DoS characteristic a Mini's client writes its handshake string to.
@@ -571,13 +579,14 @@ class VirtualSpheroFleet:
         names: the advertised names, one per robot, unique, each starting with a prefix of
             :data:`NAME_PREFIXES` (``SM-`` a Mini, ``SK-`` a SPRK+, ``Sphero-`` a Sphero 2.0;
             default ``SM-0000``, ``SM-0001``, …).
-        response_delay_s: the initial per-command latency of every toy.
+        response_delay_s: the initial per-command latency of every toy (default
+            :data:`RESPONSE_DELAY_S`, a BLE connection interval; 0: answered at once).
 
     Use it as a context manager or call :meth:`close`: that stops the clock and drops the links.
     """
 
     def __init__(self, model: SpheroModel, names: Sequence[str] | None = None, *,
-                 response_delay_s: float = 0.0) -> None:
+                 response_delay_s: float = RESPONSE_DELAY_S) -> None:
         names = [f"{NAME_PREFIX}{i:04X}" for i in range(model.n_robots)] if names is None else list(names)
         if len(names) != model.n_robots:
             raise DriftlabError(f"need one name per robot ({model.n_robots}), got {len(names)}")
