@@ -109,7 +109,6 @@ def _block(start, size, w, n, m, hazard, kappa, tiny, correction, e, r, grow, u,
     slots, stop = w.shape[0], start + size
     e0, e1 = e[0, start:stop], e[1, start:stop]
     total, inv_r0, inv_r1 = scratch[_TOTAL], scratch[_INV_R], scratch[_INV_R + 1]
-    est0, est1 = scratch[_EST], scratch[_EST + 1]
     r0, r1 = r[0, start:stop], r[1, start:stop]
     for i in range(size):
         inv_r0[i] = 1.0 / r0[i]
@@ -141,32 +140,52 @@ def _block(start, size, w, n, m, hazard, kappa, tiny, correction, e, r, grow, u,
     for i in range(size):
         if not total[i] > tiny:
             total[i] = _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, start, i, kappa)
+    # 4. the runs' probabilities normalised, the estimate (the runs grown by the sample), the
+    #    pruning; every run grown, the least probable's place to a new run
+    estimate(u, total, m, e, grow, start, size, scratch, _EST)
+    low = prune_weights(u, hazard, w, start, size, scratch, _FIND)
+    grow_runs(low, n, m, e, grow, kappa, correction, start, size, scratch, _EST)
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def estimate(u, total, m, e, grow, start, size, scratch, row):  # pragma: no cover - compiled
+    """The block's run probabilities ``u[:, :size]`` normalised (``total`` their totals, left
+    holding their reciprocals) and the estimate, the runs grown by the sample averaged, into
+    ``scratch[row]`` and ``scratch[row + 1]`` (shared with :mod:`driftlab.learners.bocpd_t_kernel`)."""
+    stop = start + size
+    est0, est1 = scratch[row], scratch[row + 1]
     for i in range(size):
         total[i] = 1.0 / total[i]
         est0[i] = 0.0
         est1[i] = 0.0
-    # 4. the runs' probabilities normalised, the estimate (the runs grown by the sample)
-    for k in range(slots):
+    for k in range(u.shape[0]):
         uk, gk = u[k], grow[k]
         for i in range(size):
             uk[i] = uk[i] * total[i]
         for a in range(2):
-            mka, ea, esta = m[k, a, start:stop], e[a, start:stop], scratch[_EST + a]
+            mka, ea, esta = m[k, a, start:stop], e[a, start:stop], scratch[row + a]
             for i in range(size):
                 esta[i] += uk[i] * (mka[i] + (ea[i] - mka[i]) * gk[i])
-    low = prune_weights(u, hazard, w, start, size, scratch, _FIND)
-    # every run grown, the least probable's place to a new run
-    for k in range(slots):
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def grow_runs(low, n, m, e, grow, kappa, correction, start, size, scratch, row):  # pragma: no cover - compiled
+    """Every run's ``n`` and ``m`` grown by the sample, or a new run's (``kappa``, the estimate in
+    ``scratch[row]``, ``scratch[row + 1]``) in the place ``low`` (floats) of the least probable; the
+    estimate into ``correction`` (shared with :mod:`driftlab.learners.bocpd_t_kernel`)."""
+    stop = start + size
+    for k in range(n.shape[0]):
         place = float(k)
         nk, gk = n[k, start:stop], grow[k]
         for i in range(size):
             v, lo = nk[i] + 1.0, low[i]
             nk[i] = kappa if lo == place else v
         for a in range(2):
-            mka, ea, esta = m[k, a, start:stop], e[a, start:stop], scratch[_EST + a]
+            mka, ea, esta = m[k, a, start:stop], e[a, start:stop], scratch[row + a]
             for i in range(size):
                 v, x, lo = mka[i] + (ea[i] - mka[i]) * gk[i], esta[i], low[i]
                 mka[i] = x if lo == place else v
+    est0, est1 = scratch[row], scratch[row + 1]
     c = correction[start:stop]
     for i in range(size):
         c[i, 0] = est0[i]

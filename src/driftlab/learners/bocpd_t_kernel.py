@@ -48,7 +48,7 @@ from numba import types
 from numba.extending import intrinsic
 
 from driftlab.kernel import JIT_OPTIONS
-from driftlab.learners.bocpd_kernel import exp32, prepare, prune_weights
+from driftlab.learners.bocpd_kernel import estimate, exp32, grow_runs, prepare, prune_weights
 from driftlab.learners.log64 import BIAS, C1, C2, EXPONENT_SHIFT, HALF_EXPONENT, KEEP, SQRT_HALF, P, Q
 
 _P0, _P1, _P2, _P3, _P4, _P5 = P
@@ -150,7 +150,6 @@ def _block(start, size, w, n, m, b, logb, a, hazard, kappa, alpha0, a0, tiny, co
     negative index wraps around, which keeps the loop from vectorising.)"""
     slots, stop = w.shape[0], start + size
     total, best, log_prior = scratch[_TOTAL], scratch[_BEST], scratch[_LOG_PRIOR]
-    est0, est1 = scratch[_EST], scratch[_EST + 1]
     r0, r1 = r[0, start:stop], r[1, start:stop]
     # 1. per run: the growth and the next A (looked up), β', log(β'_x β'_y) and the log predictive
     table_a, table_grow = table[0], table[1]
@@ -221,48 +220,27 @@ def _block(start, size, w, n, m, b, logb, a, hazard, kappa, alpha0, a0, tiny, co
     for i in range(size):
         if not total[i] > tiny:
             total[i] = _log_space(w, logp, u, start, i)
-    for i in range(size):
-        total[i] = 1.0 / total[i]
-        est0[i] = 0.0
-        est1[i] = 0.0
-    # 3. the probabilities normalised, the estimate (the runs grown by the sample), the pruning
-    for k in range(slots):
-        uk, gk = u[k], grow[k]
-        for i in range(size):
-            uk[i] = uk[i] * total[i]
-        for x in range(2):
-            mkx, ex, estx = m[k, x, start:stop], e[x, start:stop], scratch[_EST + x]
-            for i in range(size):
-                estx[i] += uk[i] * (mkx[i] + (ex[i] - mkx[i]) * gk[i])
+    # 3. the probabilities normalised, the estimate (the runs grown by the sample), the pruning;
+    #    every run grown — A, log(β_x β_y), β here, κ and m as BOCPD's — or a new run in its place
+    estimate(u, total, m, e, grow, start, size, scratch, _EST)
     for i in range(size):
         log_prior[i] = log64(r0[i] * alpha0 * (r1[i] * alpha0))
     low = prune_weights(u, hazard, w, start, size, scratch, _FIND)
     for k in range(slots):
         place = float(k)
-        nk, ak, lbk, lnk, gk = n[k, start:stop], a[k, start:stop], logb[k, start:stop], log_next[k], grow[k]
-        ank = a_next[k]
+        ak, lbk, lnk, ank = a[k, start:stop], logb[k, start:stop], log_next[k], a_next[k]
         for i in range(size):
             v, lo = ank[i], low[i]
             ak[i] = a0 if lo == place else v
         for i in range(size):
-            v, lo = nk[i] + 1.0, low[i]
-            nk[i] = kappa if lo == place else v
-        for i in range(size):
             v, y, lo = lnk[i], log_prior[i], low[i]
             lbk[i] = y if lo == place else v
         for x in range(2):
-            mkx, ex, estx = m[k, x, start:stop], e[x, start:stop], scratch[_EST + x]
-            for i in range(size):
-                v, y, lo = mkx[i] + (ex[i] - mkx[i]) * gk[i], estx[i], low[i]
-                mkx[i] = y if lo == place else v
             bkx, bnx, rx = b[k, x, start:stop], b_next[k, x], r[x, start:stop]
             for i in range(size):
                 v, y, lo = bnx[i], rx[i] * alpha0, low[i]
                 bkx[i] = y if lo == place else v
-    c = correction[start:stop]
-    for i in range(size):
-        c[i, 0] = est0[i]
-        c[i, 1] = est1[i]
+    grow_runs(low, n, m, e, grow, kappa, correction, start, size, scratch, _EST)
 
 
 @numba.njit(**JIT_OPTIONS)
