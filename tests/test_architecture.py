@@ -29,7 +29,7 @@ import driftlab
 
 PACKAGE = Path(driftlab.__file__).parent
 LAYERS = (
-    ("errors", "validate", "geometry", "geometry_kernel", "stats", "tables", "output", "sphero", "kernel"),
+    ("errors", "validate", "geometry", "geometry_kernel", "stats", "tables", "output", "sphero", "kernel", "simd"),
     ("learners", "noise", "camera"),
     ("robot", "arena", "sim"),
     ("controller", "drivers", "session", "model_store", "run_directory"),

@@ -364,18 +364,19 @@ def test_the_fused_kernels_give_the_numpy_references_results(make, small_batches
 
 @pytest.mark.parametrize("make", [BOCPD, lambda: StudentBOCPD(hazard=1e-35)], ids=["bocpd", "bocpd-t-log-space"])
 def test_the_fused_bocpd_steps_take_the_streams_in_blocks(make, monkeypatch, small_batches_fused):
-    """BOCPD's and bocpd-t's fused steps take the streams in blocks (``bocpd_kernel.BLOCK``, 256); in blocks of 16 — 40
-    streams: two whole blocks and a part — the same corrections as the references', also for
-    streams weighed in log space in the first block and in the last."""
+    """BOCPD's fused step takes the streams in blocks (``bocpd_kernel.BLOCK``, 256), bocpd-t's eight at a
+    time (``simd.LANES``), the last ``N mod 8`` on padded copies; in blocks of 16 — 43 streams: two
+    whole blocks and a part; five groups of eight and three — the same corrections as the
+    references', also for streams weighed in log space in the first block or group and in the last."""
     import driftlab.learners.bocpd_kernel as bocpd_kernel
 
     monkeypatch.setattr(bocpd_kernel, "BLOCK", 16)
     rng = np.random.default_rng(21)
-    errors = rng.normal([2.0, -1.0], 1.5, (200, 40, 2))
+    errors = rng.normal([2.0, -1.0], 1.5, (200, 43, 2))
     errors[120:, 10:30] += [6.0, -4.0]
-    errors[150, [3, 37]] = 1e6
-    errors[160, 36] += 40.0
-    masks = [rng.random(40) < 0.7 if t % 4 == 0 else None for t in range(200)]
+    errors[150, [3, 41]] = 1e6
+    errors[160, 42] += 40.0
+    masks = [rng.random(43) < 0.7 if t % 4 == 0 else None for t in range(200)]
     out = _kernel_runs(make, errors, masks)
     np.testing.assert_allclose(out["numba"], out["numpy"], rtol=1e-12, atol=1e-12)
     assert np.isfinite(out["numba"]).all()

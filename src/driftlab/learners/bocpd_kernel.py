@@ -43,6 +43,7 @@ from numba import types
 from numba.extending import intrinsic
 
 import driftlab.learners.noise_scale_kernel as noise_scale_kernel
+from driftlab import simd
 from driftlab.kernel import JIT_OPTIONS
 from driftlab.learners.expf import C1, C2, LOG2E, LOW, P
 
@@ -79,6 +80,19 @@ def exp32(x):  # pragma: no cover - compiled
     p = p * (r * r) + r + _ONE
     bits = (np.int32(k) + np.int32(127 + 32)) << np.int32(23)
     return p * _float32_from_bits(np.int32(bits)) * _TWO_M32
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def exp32v(x):  # pragma: no cover - compiled
+    """:func:`exp32` of each lane of a :data:`driftlab.simd.f32v`: the same float32 operations."""
+    x = simd.where(x > LOW, x, LOW)
+    k = simd.floor(LOG2E * x + _HALF)
+    r = x - k * C1
+    r = r - k * C2
+    p = ((((_P0 * r + _P1) * r + _P2) * r + _P3) * r + _P4) * r + _P5
+    p = p * (r * r) + r + _ONE
+    bits = (simd.to_i32(k) + np.int32(127 + 32)) << np.int32(23)
+    return p * simd.from_bits(bits) * _TWO_M32
 
 
 @numba.njit(**JIT_OPTIONS)

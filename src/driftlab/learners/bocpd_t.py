@@ -176,18 +176,18 @@ class StudentBOCPD(BOCPD):
                     state: dict[str, np.ndarray]) -> bool:
         """The whole step by one fused call (:func:`driftlab.learners.bocpd_t_kernel.step`); ``False``,
         with nothing done, when a stream takes its first or second error (the reference's cases)."""
-        import driftlab.learners.bocpd_kernel as bocpd_kernel
         import driftlab.learners.bocpd_t_kernel as bocpd_t_kernel
 
         streams = count.size
         flat, per_run, per_axis = (2, streams), (self.slots, streams), (self.slots, 2, streams)
-        block = min(streams, bocpd_kernel.BLOCK)
-        per_block = (self.slots, block)
         work = self._work
+        for name, values in state.items():  # a masked step's copies (written back from ``state``): contiguous
+            if not values.flags.c_contiguous:
+                state[name] = np.ascontiguousarray(values)
         # A and 1/(κ + 1) by run length, up to the longest run after this step and its next A
         longest = min(int(count.max(initial=0)) + 2, bocpd_t_kernel.TABLE_MAX)
         table = self._run_table
-        if table is None or table.shape[1] < longest:
+        if table is None or table.shape[0] < longest:
             length = min(max(256, 1 << (longest - 1).bit_length()), bocpd_t_kernel.TABLE_MAX)
             table = self._run_table = bocpd_t_kernel.run_table(length, self._kappa, self._alpha, self._a0)
         last, dvar, noise_var = self._noise_args(state, flat)
@@ -196,7 +196,4 @@ class StudentBOCPD(BOCPD):
             state["w"].reshape(per_run), state["n"].reshape(per_run), state["m"].reshape(per_axis),
             state["b"].reshape(per_axis), state["logb"].reshape(per_run), state["a"].reshape(per_run), self.hazard,
             self._kappa, self._alpha, self._a0, TINY, correction.reshape(streams, 2), table, work("e", flat),
-            work("r", flat), work("grow", per_block), work("logp", per_block), work("u", per_block),
-            work("exponent", per_block, np.float32), work("b_next", (self.slots, 2, block)),
-            work("log_next", per_block), work("a_next", per_block),
-            work("scratch", (bocpd_t_kernel.SCRATCH_ROWS, block)))
+            work("r", flat), work("group", (bocpd_t_kernel.work_size(self.slots),)))
