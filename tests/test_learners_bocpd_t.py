@@ -144,20 +144,31 @@ def test_the_fused_steps_run_table_gives_the_recurrences_values_bit_for_bit(monk
 
 
 def test_the_logarithm_is_within_an_ulp_and_the_fused_one_is_the_references_bit_for_bit():
+    """Cephes' log written out: within an ulp of NumPy's; the fused step's scalar form (its run table's)
+    and vector form (eight lanes, its predictives') the same operations, to the bit."""
     import numba
 
+    from driftlab import simd
     from driftlab.learners.bocpd_t_kernel import log64 as fused_log64
+    from driftlab.learners.bocpd_t_kernel import log64v
 
     @numba.njit
     def fused(x, out):
         for i in range(x.size):
             out[i] = fused_log64(x[i])
 
+    @numba.njit
+    def vector(x, out):
+        for i in range(0, x.size, simd.LANES):
+            simd.store(out, i, log64v(simd.load(x, i)))
+
     rng = np.random.default_rng(17)
-    x = np.concatenate([np.exp(rng.uniform(-700.0, 700.0, 5000)), 1.0 + rng.random(2000) * 1e-6,
+    x = np.concatenate([np.exp(rng.uniform(-700.0, 700.0, 5000)), 1.0 + rng.random(2002) * 1e-6,
                         [1.0, 2.0, 0.5, np.sqrt(0.5), np.nextafter(np.sqrt(0.5), 1.0), 2.2250738585072014e-308]])
+    assert x.size % simd.LANES == 0
     ours = log64(x)
-    got = np.empty_like(x)
-    fused(x, got)
-    np.testing.assert_array_equal(got.view(np.int64), ours.view(np.int64))
+    for form in (fused, vector):
+        got = np.empty_like(x)
+        form(x, got)
+        np.testing.assert_array_equal(got.view(np.int64), ours.view(np.int64))
     assert np.all(np.abs(ours - np.log(x)) <= np.spacing(np.abs(np.log(x))) + 1e-300)

@@ -363,14 +363,14 @@ def test_the_fused_kernels_give_the_numpy_references_results(make, small_batches
 
 
 @pytest.mark.parametrize("make", [BOCPD, lambda: StudentBOCPD(hazard=1e-35)], ids=["bocpd", "bocpd-t-log-space"])
-def test_the_fused_bocpd_steps_take_the_streams_in_blocks(make, monkeypatch, small_batches_fused):
-    """BOCPD's fused step takes the streams in blocks (``bocpd_kernel.BLOCK``, 256), bocpd-t's eight at a
-    time (``simd.LANES``), the last ``N mod 8`` on padded copies; in blocks of 16 — 43 streams: two
-    whole blocks and a part; five groups of eight and three — the same corrections as the
-    references', also for streams weighed in log space in the first block or group and in the last."""
-    import driftlab.learners.bocpd_kernel as bocpd_kernel
+def test_the_fused_bocpd_steps_take_the_streams_eight_at_a_time(make, small_batches_fused):
+    """BOCPD's and bocpd-t's fused steps take the streams eight at a time (``simd.LANES``), the last
+    ``N mod 8`` on padded copies; 43 streams — five groups of eight and three, masked steps of other
+    sizes — give the same corrections as the references', also for streams weighed in log space in
+    the first group and in the last."""
+    from driftlab import simd
 
-    monkeypatch.setattr(bocpd_kernel, "BLOCK", 16)
+    assert 43 % simd.LANES
     rng = np.random.default_rng(21)
     errors = rng.normal([2.0, -1.0], 1.5, (200, 43, 2))
     errors[120:, 10:30] += [6.0, -4.0]
@@ -426,17 +426,19 @@ def test_the_fused_single_precision_exponential_is_the_references_bit_for_bit():
     the clamp below −104), within 1e-7 of e^x where float32 is normal."""
     import numba
 
-    from driftlab.learners.bocpd_kernel import exp32 as fused_exp32
+    from driftlab import simd
+    from driftlab.learners.bocpd_kernel import exp32v
     from driftlab.learners.expf import exp32
 
     @numba.njit
     def fused(x, out):
-        for i in range(x.size):
-            out[i] = fused_exp32(x[i])
+        for i in range(0, x.size, simd.LANES):
+            simd.store(out, i, exp32v(simd.load(x, i)))
 
     rng = np.random.default_rng(17)
-    x = np.concatenate([np.linspace(-120.0, 0.0, 4001), -rng.chisquare(2, 2000) / 2, [0.0, -0.0, -1e-30]])
+    x = np.concatenate([np.linspace(-120.0, 0.0, 4001), -rng.chisquare(2, 2003) / 2, [0.0, -0.0, -1e-30, -200.0]])
     x = x.astype(np.float32)
+    assert x.size % simd.LANES == 0
     got = np.empty_like(x)
     fused(x, got)
     np.testing.assert_array_equal(got.view(np.int32), exp32(x.copy()).view(np.int32))

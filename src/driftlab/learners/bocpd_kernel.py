@@ -2,34 +2,31 @@
 
 The NumPy reference (:meth:`BOCPD._step <driftlab.learners.bocpd.BOCPD._step>`) is the
 definition; at 10,000 streams its dozens of passes over ``(slots, 2, N)`` arrays cost more than
-the arithmetic.  Here the whole step is one call, :func:`step`, of a few loops along the streams,
-each over a handful of arrays so that it vectorises (a loop that touches many arrays is left
-scalar by the compiler: it cannot prove them apart):
+the arithmetic.  Here the whole step is one call, :func:`step`: the errors axis-first and the
+noise estimate (:func:`prepare`: :func:`driftlab.learners.noise_scale_kernel.update`), then one
+loop, :func:`_groups`, that takes the streams :data:`driftlab.simd.LANES` (eight) at a time in
+explicit vectors (:mod:`driftlab.simd`) through the whole step:
 
-1. the errors axis-first, the noise estimate (:func:`driftlab.learners.noise_scale_kernel.update`),
-   ``1/r``;
-2. per run: ``1/(n + 1)``, ``1/f = n/(n + 1)`` and the exponent ``−(z_x + z_y)/(2f)`` (single
-   precision); the exponentials by :func:`exp32`, a loop of its own over float32 (8 to a vector);
-   the predictives ``e^{…}/f`` times the run's probability, and their total per stream;
-3. a stream whose total is below ``TINY`` is weighed in log space (:func:`_log_space`: a rare,
+1. per run: ``1/(n + 1)``, ``1/f = n/(n + 1)`` and the exponent ``−(z_x + z_y)/(2f)``; its
+   exponential in single precision by :func:`exp32v` (the reference's
+   :func:`~driftlab.learners.expf.exp32` operation for operation), the predictive ``e^{…}/f`` times
+   the run's probability, and their total per stream;
+2. a stream whose total is below ``TINY`` is weighed in log space (:func:`_log_space_lane`: a rare,
    scalar path, as the reference's);
-4. per run: the probability normalised and the estimate; the least and most probable run after
+3. per run: the probability normalised and the estimate; the least and most probable run after
    the hazard (the first minimum and maximum: NumPy's tie rule) and the pruning — the least
-   probable's place to a new run, its probability to the most probable's (:func:`prune_weights`,
-   shared, as :func:`prepare` is, with :mod:`driftlab.learners.bocpd_t_kernel`); then per run
-   every run grown by the sample, or the new one in its place; the correction.  Choices are
-   selects, not branches (the comparisons are unpredictable), and no select keeps the value of
-   the array it is stored to (that becomes a masked store, slow on x86).
+   probable's place to a new run, its probability to the most probable's; then every run grown
+   by the sample, or the new one in its place; the correction.  Choices are selects, not
+   branches (the comparisons are unpredictable).
 
-Steps 2–4 take the streams in blocks of :data:`BLOCK`, whose work arrays stay in the cache
-between the loops (as :mod:`driftlab.learners.bocpd_t_kernel`'s step; at 10,000 streams the
-kernel alone took 258 against 276 µs whole-length, the same results to the bit).
+The last ``N mod 8`` streams run on copies padded with the last stream (:func:`spare`).  Why by
+hand, and eight lanes: :mod:`driftlab.learners.bocpd_t_kernel`'s docstring and
+``docs/decisions.md``, decision 35 (the earlier form, some ten loops along the streams in blocks
+of 256, took 258 µs at 10,000 streams).
 
-Elementwise expressions are in the reference's order of operations (and :func:`exp32` is the
-reference's :func:`~driftlab.learners.expf.exp32` operation for operation, in float32); the sums
-over runs may be added in another order than NumPy's ``einsum``, so the two agree to rounding
-(1e-12).  Arrays are flat: ``(slots, N)`` per run, ``(slots, 2, N)`` per run and axis, ``(2, N)``
-per axis.
+Elementwise expressions are in the reference's order of operations; the sums over runs may be
+added in another order than NumPy's ``einsum``, so the two agree to rounding (1e-12).  Arrays are
+flat: ``(slots, N)`` per run, ``(slots, 2, N)`` per run and axis, ``(2, N)`` per axis.
 """
 
 from __future__ import annotations
@@ -38,9 +35,6 @@ import math
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
 
 import driftlab.learners.noise_scale_kernel as noise_scale_kernel
 from driftlab import simd
@@ -50,36 +44,21 @@ from driftlab.learners.expf import C1, C2, LOG2E, LOW, P
 _P0, _P1, _P2, _P3, _P4, _P5 = P
 _HALF, _ONE = np.float32(0.5), np.float32(1.0)
 _TWO_M32 = np.float32(2.0**-32)
-#: Streams per block (:func:`step`'s work arrays hold one block; also
-#: :mod:`driftlab.learners.bocpd_t_kernel`'s).
-BLOCK = 256
-#: The rows of :func:`step`'s ``scratch``: the total, ``1/r`` (2), the estimate (2), then twice the
-#: least and most probable run's probability and place (as floats).
-_TOTAL, _INV_R, _EST, _FIND = 0, 1, 3, 5
-SCRATCH_ROWS = 13
+#: The rows of :func:`_groups`' ``work``, each of ``slots`` vectors (:func:`_at`): the runs'
+#: weights, ``1/(n + 1)``; then two vectors, ``1/r`` per axis, and one, the totals.
+_U, _G = 0, 1
+WORK_ROWS = 2
 
 
-@intrinsic
-def _float32_from_bits(typingctx, bits):  # pragma: no cover - compiled
-    """The float32 whose IEEE bits are the int32 ``bits`` (a bit cast: it vectorises)."""
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.FloatType())
-
-    return types.float32(types.int32), codegen
+def work_size(slots: int) -> int:
+    """The length of :func:`step`'s ``work`` for ``slots`` runs."""
+    return (WORK_ROWS * slots + 3) * simd.LANES
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
-def exp32(x):  # pragma: no cover - compiled
-    """:func:`driftlab.learners.expf.exp32` for one float32 ``x ≤ 0``: the same float32 operations
-    (the power of two ``2^(k + 32)`` by a bit cast, then ``2^−32``, as there)."""
-    x = x if x > LOW else LOW
-    k = np.floor(LOG2E * x + _HALF)
-    r = x - k * C1
-    r = r - k * C2
-    p = ((((_P0 * r + _P1) * r + _P2) * r + _P3) * r + _P4) * r + _P5
-    p = p * (r * r) + r + _ONE
-    bits = (np.int32(k) + np.int32(127 + 32)) << np.int32(23)
-    return p * _float32_from_bits(np.int32(bits)) * _TWO_M32
+def _at(row, k, slots):  # pragma: no cover - compiled
+    """Where vector ``k`` of ``work``'s row ``row`` starts."""
+    return (row * slots + k) * simd.LANES
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -96,114 +75,117 @@ def exp32v(x):  # pragma: no cover - compiled
 
 
 @numba.njit(**JIT_OPTIONS)
-def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, tiny, correction, e, r, grow,
-         u, exponent, scratch):  # pragma: no cover - compiled
+def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, tiny, correction, e, r,
+         work):  # pragma: no cover - compiled
     """The whole step, in place; ``False``, with the state untouched, if a stream takes its first
     error (the reference's case).  ``errors``, ``correction`` ``(N, 2)``; ``count`` ``(N,)``;
     ``last``, ``dvar`` ``(2, N)`` the noise estimate's state, unused if ``noise_var > 0`` (a known
     noise variance); ``w``, ``n`` ``(slots, N)``, ``m`` ``(slots, 2, N)`` the runs.  Work arrays:
-    ``e``, ``r`` ``(2, N)``; for a block of ``B`` streams: ``grow``, ``u`` ``(slots, B)``,
-    ``exponent`` ``(slots, B)`` float32, ``scratch`` ``(SCRATCH_ROWS, B)``."""
+    ``e``, ``r`` ``(2, N)``; ``work`` of :func:`work_size`."""
     streams = count.shape[0]
-    # 1. the errors axis-first, the noise estimate
     if not prepare(errors, count, last, dvar, memory, noise_var, e, r, 1):
         return False
-    block = grow.shape[1]
-    for start in range(0, streams, block):
-        _block(start, min(block, streams - start), w, n, m, hazard, kappa, tiny, correction, e, r, grow, u, exponent,
-               scratch)
+    lanes = simd.LANES
+    whole = streams - streams % lanes
+    _groups(whole, w, n, m, hazard, kappa, tiny, correction, e, r, work)
+    if whole < streams:  # the last streams, fewer than LANES: on copies, the last stream again in the spare lanes
+        tail = streams - whole
+        spare_w, spare_n, spare_m, spare_c = spare(w, whole), spare(n, whole), spare(m, whole), np.empty((lanes, 2))
+        _groups(lanes, spare_w, spare_n, spare_m, hazard, kappa, tiny, spare_c, spare(e, whole), spare(r, whole), work)
+        w[:, whole:] = spare_w[:, :tail]
+        n[:, whole:] = spare_n[:, :tail]
+        m[:, :, whole:] = spare_m[:, :, :tail]
+        correction[whole:] = spare_c[:tail]
     return True
 
 
-@numba.njit(inline="always", **JIT_OPTIONS)
-def _block(start, size, w, n, m, hazard, kappa, tiny, correction, e, r, grow, u, exponent,
-           scratch):  # pragma: no cover - compiled
-    """Steps 2–4 for the streams ``start`` to ``start + size`` (the work arrays hold a block, so
-    that they stay in the cache between the loops; the state is taken by slices of its rows)."""
-    slots, stop = w.shape[0], start + size
-    e0, e1 = e[0, start:stop], e[1, start:stop]
-    total, inv_r0, inv_r1 = scratch[_TOTAL], scratch[_INV_R], scratch[_INV_R + 1]
-    r0, r1 = r[0, start:stop], r[1, start:stop]
-    for i in range(size):
-        inv_r0[i] = 1.0 / r0[i]
-        inv_r1[i] = 1.0 / r1[i]
-    # 2. the predictive of the sample under each run, times its probability
-    for k in range(slots):
-        nk, mk0, mk1, gk, xk = n[k, start:stop], m[k, 0, start:stop], m[k, 1, start:stop], grow[k], exponent[k]
-        for i in range(size):
-            g = 1.0 / (nk[i] + 1.0)
-            f = nk[i] * g
-            d0 = e0[i] - mk0[i]
-            d1 = e1[i] - mk1[i]
-            quad = (d0 * d0 * inv_r0[i] + d1 * d1 * inv_r1[i]) * f
-            gk[i] = g
-            xk[i] = np.float32(quad * -0.5)
-    for k in range(slots):
-        xk = exponent[k]
-        for i in range(size):
-            xk[i] = exp32(xk[i])
-    for i in range(size):
-        total[i] = 0.0
-    for k in range(slots):
-        wk, nk, gk, xk, uk = w[k, start:stop], n[k, start:stop], grow[k], exponent[k], u[k]
-        for i in range(size):
-            v = wk[i] * (np.float64(xk[i]) * (nk[i] * gk[i]))
-            uk[i] = v
-            total[i] += v
-    # 3. a sample far off every probable run: weighed in log space
-    for i in range(size):
-        if not total[i] > tiny:
-            total[i] = _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, start, i, kappa)
-    # 4. the runs' probabilities normalised, the estimate (the runs grown by the sample), the
-    #    pruning; every run grown, the least probable's place to a new run
-    estimate(u, total, m, e, grow, start, size, scratch, _EST)
-    low = prune_weights(u, hazard, w, start, size, scratch, _FIND)
-    grow_runs(low, n, m, e, grow, kappa, correction, start, size, scratch, _EST)
+@numba.njit(**JIT_OPTIONS)
+def spare(x, start):  # pragma: no cover - compiled
+    """A copy of ``x``'s streams (its last axis) from ``start``, ``LANES`` of them, the last stream
+    repeated (shared with :mod:`driftlab.learners.bocpd_t_kernel`)."""
+    streams = x.shape[-1]
+    rows = x.size // streams
+    flat = x.reshape((rows, streams))
+    out = np.empty((rows, simd.LANES))
+    for row in range(rows):
+        for j in range(simd.LANES):
+            out[row, j] = flat[row, min(start + j, streams - 1)]
+    return out.reshape(x.shape[:-1] + (simd.LANES,))
 
 
-@numba.njit(inline="always", **JIT_OPTIONS)
-def estimate(u, total, m, e, grow, start, size, scratch, row):  # pragma: no cover - compiled
-    """The block's run probabilities ``u[:, :size]`` normalised (``total`` their totals, left
-    holding their reciprocals) and the estimate, the runs grown by the sample averaged, into
-    ``scratch[row]`` and ``scratch[row + 1]`` (shared with :mod:`driftlab.learners.bocpd_t_kernel`)."""
-    stop = start + size
-    est0, est1 = scratch[row], scratch[row + 1]
-    for i in range(size):
-        total[i] = 1.0 / total[i]
-        est0[i] = 0.0
-        est1[i] = 0.0
-    for k in range(u.shape[0]):
-        uk, gk = u[k], grow[k]
-        for i in range(size):
-            uk[i] = uk[i] * total[i]
-        for a in range(2):
-            mka, ea, esta = m[k, a, start:stop], e[a, start:stop], scratch[row + a]
-            for i in range(size):
-                esta[i] += uk[i] * (mka[i] + (ea[i] - mka[i]) * gk[i])
-
-
-@numba.njit(inline="always", **JIT_OPTIONS)
-def grow_runs(low, n, m, e, grow, kappa, correction, start, size, scratch, row):  # pragma: no cover - compiled
-    """Every run's ``n`` and ``m`` grown by the sample, or a new run's (``kappa``, the estimate in
-    ``scratch[row]``, ``scratch[row + 1]``) in the place ``low`` (floats) of the least probable; the
-    estimate into ``correction`` (shared with :mod:`driftlab.learners.bocpd_t_kernel`)."""
-    stop = start + size
-    for k in range(n.shape[0]):
-        place = float(k)
-        nk, gk = n[k, start:stop], grow[k]
-        for i in range(size):
-            v, lo = nk[i] + 1.0, low[i]
-            nk[i] = kappa if lo == place else v
-        for a in range(2):
-            mka, ea, esta = m[k, a, start:stop], e[a, start:stop], scratch[row + a]
-            for i in range(size):
-                v, x, lo = mka[i] + (ea[i] - mka[i]) * gk[i], esta[i], low[i]
-                mka[i] = x if lo == place else v
-    est0, est1 = scratch[row], scratch[row + 1]
-    c = correction[start:stop]
-    for i in range(size):
-        c[i, 0] = est0[i]
-        c[i, 1] = est1[i]
+@numba.njit(**JIT_OPTIONS)
+def _groups(stop, w, n, m, hazard, kappa, tiny, correction, e, r, work):  # pragma: no cover - compiled
+    """The step of the streams up to ``stop`` (a multiple of ``LANES``), eight at a time, lane by lane
+    the operations of the NumPy reference (:mod:`driftlab.simd`).  (One loop, with no function of
+    arrays inlined into it: each would count references to its arrays, atomically, at every eight
+    streams.)"""
+    slots = w.shape[0]
+    lanes = simd.LANES
+    inv_r_at, totals = _at(WORK_ROWS, 0, slots), _at(WORK_ROWS, 2, slots)
+    for i in range(0, stop, lanes):
+        e0, e1 = simd.load(e, (0, i)), simd.load(e, (1, i))
+        inv_r0, inv_r1 = 1.0 / simd.load(r, (0, i)), 1.0 / simd.load(r, (1, i))
+        # 1. the predictive of the sample under each run, times its probability
+        total = simd.splat(0.0)
+        for k in range(slots):
+            nk = simd.load(n, (k, i))
+            gk = 1.0 / (nk + 1.0)
+            f = nk * gk
+            d0 = e0 - simd.load(m, (k, 0, i))
+            d1 = e1 - simd.load(m, (k, 1, i))
+            quad = (d0 * d0 * inv_r0 + d1 * d1 * inv_r1) * f
+            x = exp32v(simd.to_f32(quad * -0.5))
+            u = simd.load(w, (k, i)) * (simd.to_f64(x) * (nk * gk))
+            simd.store(work, _at(_G, k, slots), gk)
+            simd.store(work, _at(_U, k, slots), u)
+            total = total + u
+        # 2. a sample far off every probable run: weighed in log space
+        if not simd.all_lanes(total > tiny):
+            simd.store(work, inv_r_at, inv_r0)
+            simd.store(work, inv_r_at + lanes, inv_r1)
+            simd.store(work, totals, total)
+            for lane in range(lanes):
+                if not work[totals + lane] > tiny:
+                    work[totals + lane] = _log_space_lane(e, w, n, m, kappa, work, i, lane)
+            total = simd.load(work, totals)
+        # 3. the runs' probabilities normalised, the estimate (the runs grown by the sample), the
+        #    pruning; every run grown, the least probable's place to a new run
+        total = 1.0 / total
+        est0, est1 = simd.splat(0.0), simd.splat(0.0)
+        for k in range(slots):
+            at = _at(_U, k, slots)
+            u = simd.load(work, at) * total
+            simd.store(work, at, u)
+            gk = simd.load(work, _at(_G, k, slots))
+            mk = simd.load(m, (k, 0, i))
+            est0 = est0 + u * (mk + (e0 - mk) * gk)
+            mk = simd.load(m, (k, 1, i))
+            est1 = est1 + u * (mk + (e1 - mk) * gk)
+        keep = 1.0 - hazard
+        w_low = simd.load(work, _at(_U, 0, slots)) * keep
+        w_high = w_low
+        low, high = simd.splat(0.0), simd.splat(0.0)
+        for k in range(1, slots):
+            v = simd.load(work, _at(_U, k, slots)) * keep
+            below, above = v < w_low, v > w_high
+            place = float(k)
+            low, high = simd.where(below, place, low), simd.where(above, place, high)
+            w_low, w_high = simd.where(below, v, w_low), simd.where(above, v, w_high)
+        merged = w_high + w_low
+        for k in range(slots):
+            place = float(k)
+            new, top = low == place, high == place
+            v = simd.load(work, _at(_U, k, slots)) * keep
+            simd.store(w, (k, i), simd.where(new, hazard, simd.where(top, merged, v)))
+            gk = simd.load(work, _at(_G, k, slots))
+            simd.store(n, (k, i), simd.where(new, kappa, simd.load(n, (k, i)) + 1.0))
+            mk = simd.load(m, (k, 0, i))
+            simd.store(m, (k, 0, i), simd.where(new, est0, mk + (e0 - mk) * gk))
+            mk = simd.load(m, (k, 1, i))
+            simd.store(m, (k, 1, i), simd.where(new, est1, mk + (e1 - mk) * gk))
+        for lane in range(lanes):
+            correction[i + lane, 0] = simd.lane(est0, lane)
+            correction[i + lane, 1] = simd.lane(est1, lane)
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -227,74 +209,34 @@ def prepare(errors, count, last, dvar, memory, noise_var, e, r, first):  # pragm
     return True
 
 
-@numba.njit(inline="always", **JIT_OPTIONS)
-def prune_weights(u, hazard, w, start, size, scratch, row):  # pragma: no cover - compiled
-    """The runs' probabilities after the hazard and the pruning, into ``w[:, start:start + size]``,
-    from their normalised probabilities ``u[:, :size]``: the least probable's place to a new run
-    (probability ``hazard``), its probability to the most probable's.  Returns the least probable's
-    places (as floats, in ``[:size]`` of a row of ``scratch``; its rows ``row`` to ``row + 7`` are used).
-
-    The least and most probable are the first (NumPy's tie rule), found from one set of rows to the
-    other.  Every value is loaded before the selects, and no select keeps the value of the array it
-    is stored to: either would become a masked load or store (slow)."""
-    slots = u.shape[0]
-    keep = 1.0 - hazard
-    w_low, w_high, low, high = scratch[row], scratch[row + 1], scratch[row + 2], scratch[row + 3]
-    u0 = u[0]
-    for i in range(size):
-        v = u0[i] * keep
-        w_low[i] = v
-        w_high[i] = v
-        low[i] = 0.0
-        high[i] = 0.0
-    for k in range(1, slots):
-        src, dst = row + 4 * ((k + 1) % 2), row + 4 * (k % 2)
-        w_low, w_high, low, high = scratch[src], scratch[src + 1], scratch[src + 2], scratch[src + 3]
-        to_w_low, to_w_high, to_low, to_high = scratch[dst], scratch[dst + 1], scratch[dst + 2], scratch[dst + 3]
-        uk = u[k]
-        place = float(k)
-        for i in range(size):
-            v, v_low, v_high, lo, hi = uk[i] * keep, w_low[i], w_high[i], low[i], high[i]
-            below = v < v_low
-            above = v > v_high
-            to_low[i] = place if below else lo
-            to_high[i] = place if above else hi
-            to_w_low[i] = v if below else v_low
-            to_w_high[i] = v if above else v_high
-        w_low, w_high, low, high = to_w_low, to_w_high, to_low, to_high
-    for k in range(slots):
-        place = float(k)
-        uk, wk = u[k], w[k, start:start + size]
-        for i in range(size):
-            v, merged, lo, hi = uk[i] * keep, w_high[i] + w_low[i], low[i], high[i]
-            v = merged if hi == place else v
-            wk[i] = hazard if lo == place else v
-    return low
-
-
 @numba.njit(**JIT_OPTIONS)
-def _log_space(e, inv_r0, inv_r1, w, n, m, grow, u, start, i, kappa):  # pragma: no cover - compiled
-    """Stream ``start + i``'s runs weighed in log space (the reference's branch): ``u[:, i]`` gets the
-    weights relative to the best predicting run — every run with a sample alike when none
-    predicted this one at all.  Returns their total.  (``inv_r0``, ``inv_r1``, ``grow``, ``u``: the
-    block's, from 0.)"""
-    slots = w.shape[0]
-    at = start + i
+def _log_space_lane(e, w, n, m, kappa, work, i, lane):  # pragma: no cover - compiled
+    """Stream ``i + lane``'s runs weighed in log space (the reference's branch): the ``_U`` row of
+    ``work`` gets the weights relative to the best predicting run — every run with a sample alike
+    when none predicted this one at all.  Returns their total.  (``work`` holds ``1/(n + 1)`` per
+    run and ``1/r`` per axis.)"""
+    slots, lanes = w.shape[0], simd.LANES
+    at = i + lane
+    inv_r_at = _at(WORK_ROWS, 0, slots) + lane
+    inv_r0, inv_r1 = work[inv_r_at], work[inv_r_at + lanes]
     best = -np.inf
     for k in range(slots):
-        f = n[k, at] * grow[k, i]
+        f = n[k, at] * work[_at(_G, k, slots) + lane]
         d0 = e[0, at] - m[k, 0, at]
         d1 = e[1, at] - m[k, 1, at]
-        quad = (d0 * d0 * inv_r0[i] + d1 * d1 * inv_r1[i]) * f
-        u[k, i] = -0.5 * quad + math.log(f)
-        best = max(best, u[k, i])
+        quad = (d0 * d0 * inv_r0 + d1 * d1 * inv_r1) * f
+        v = -0.5 * quad + math.log(f)
+        work[_at(_U, k, slots) + lane] = v
+        best = max(best, v)
     total = 0.0
     for k in range(slots):
-        u[k, i] = w[k, at] * math.exp(u[k, i] - best)
-        total += u[k, i]
+        u = _at(_U, k, slots) + lane
+        work[u] = w[k, at] * math.exp(work[u] - best)
+        total += work[u]
     if not total > 0.0:  # every probable run predicted it hopelessly: keep them alike
         total = 0.0
         for k in range(slots):
-            u[k, i] = 1.0 if n[k, at] > kappa else 0.0
-            total += u[k, i]
+            u = _at(_U, k, slots) + lane
+            work[u] = 1.0 if n[k, at] > kappa else 0.0
+            total += work[u]
     return total

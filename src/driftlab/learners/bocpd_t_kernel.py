@@ -24,7 +24,7 @@ A run of ``j`` samples has ``κ = κ₀ + j`` (``κ₀`` plus 1 ``j`` times, exa
 it) and ``A`` is a function of ``j`` alone, so the table's values are the reference's to the bit;
 where eight streams hold a run longer than the table (``TABLE_MAX`` samples), their next ``A`` is
 computed as the reference does.  The last ``N mod 8`` streams run on copies padded with the last
-stream (:func:`_spare`).
+stream (:func:`driftlab.learners.bocpd_kernel.spare`).
 
 Why by hand: a loop that does the whole step to many arrays is one the compiler leaves scalar, so
 the earlier form of this kernel was some twenty loops along the streams, each over a few arrays;
@@ -51,7 +51,7 @@ from numba.extending import intrinsic
 
 from driftlab import simd
 from driftlab.kernel import JIT_OPTIONS
-from driftlab.learners.bocpd_kernel import exp32v, prepare
+from driftlab.learners.bocpd_kernel import exp32v, prepare, spare
 from driftlab.learners.log64 import BIAS, C1, C2, EXPONENT_SHIFT, HALF_EXPONENT, KEEP, SQRT_HALF, P, Q
 
 _P0, _P1, _P2, _P3, _P4, _P5 = P
@@ -152,10 +152,10 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, b, logb, a, haza
     _groups(whole, w, n, m, b, logb, a, hazard, kappa, alpha0, a0, tiny, correction, table, e, r, work)
     if whole < streams:  # the last streams, fewer than LANES: on copies, the last stream again in the spare lanes
         tail = streams - whole
-        spare_w, spare_n, spare_m, spare_b = _spare(w, whole), _spare(n, whole), _spare(m, whole), _spare(b, whole)
-        spare_logb, spare_a, spare_c = _spare(logb, whole), _spare(a, whole), np.empty((lanes, 2))
+        spare_w, spare_n, spare_m, spare_b = spare(w, whole), spare(n, whole), spare(m, whole), spare(b, whole)
+        spare_logb, spare_a, spare_c = spare(logb, whole), spare(a, whole), np.empty((lanes, 2))
         _groups(lanes, spare_w, spare_n, spare_m, spare_b, spare_logb, spare_a, hazard, kappa, alpha0, a0, tiny,
-                spare_c, table, _spare(e, whole), _spare(r, whole), work)
+                spare_c, table, spare(e, whole), spare(r, whole), work)
         w[:, whole:] = spare_w[:, :tail]
         n[:, whole:] = spare_n[:, :tail]
         logb[:, whole:] = spare_logb[:, :tail]
@@ -164,19 +164,6 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, b, logb, a, haza
         b[:, :, whole:] = spare_b[:, :, :tail]
         correction[whole:] = spare_c[:tail]
     return True
-
-
-@numba.njit(**JIT_OPTIONS)
-def _spare(x, start):  # pragma: no cover - compiled
-    """A copy of ``x``'s streams (its last axis) from ``start``, ``LANES`` of them, the last stream repeated."""
-    streams = x.shape[-1]
-    rows = x.size // streams
-    flat = x.reshape((rows, streams))
-    out = np.empty((rows, simd.LANES))
-    for row in range(rows):
-        for j in range(simd.LANES):
-            out[row, j] = flat[row, min(start + j, streams - 1)]
-    return out.reshape(x.shape[:-1] + (simd.LANES,))
 
 
 #: The rows of :func:`_groups`' ``work``, each of ``slots + 1`` vectors (:func:`_at`): the runs' weights,
