@@ -47,11 +47,11 @@ scenarios it is about as good as ``bocpd`` (``docs/decisions.md``, decision 31).
 (:func:`~driftlab.learners.expf.exp32`), of the log predictives less their maximum over the
 stream's runs; the logarithms are Cephes' double-precision ``log`` written out
 (:func:`~driftlab.learners.log64.log64`) so that the fused step
-(:mod:`driftlab.learners.bocpd_t_kernel`) computes them four to a vector, operation for
-operation; the two steps are tested equal.  The fused step looks a run's ``A`` and
-``1/(κ + 1)`` up by its length in a table of the reference's values (computed once, as long as
-the longest stream up to 32,768 samples; longer runs take the recurrence), which saves a
-logarithm and a division per run and step.  A stream whose weights under-flow is weighed in
+(:mod:`driftlab.learners.bocpd_t_kernel`, eight streams at a time in explicit vectors) computes
+them operation for operation; the two steps are tested equal.  The fused step looks a run's next
+``A`` up by its length in a table of the reference's values (computed once, as long as the
+longest stream up to 32,768 samples; longer runs take the recurrence), which saves a logarithm
+per run and step.  A stream whose weights under-flow is weighed in
 log space, as in ``bocpd``.
 
 >>> learner = StudentBOCPD()
