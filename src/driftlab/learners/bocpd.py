@@ -186,15 +186,21 @@ class BOCPD(ArrayLearner):
         streams = count.size
         flat, per_run = (2, streams), (self.slots, streams)
         work = self._work
-        for name, values in state.items():  # a masked step's copies (written back from ``state``): contiguous
-            if not values.flags.c_contiguous:
-                state[name] = np.ascontiguousarray(values)
+        self._contiguous(state)
         last, dvar, noise_var = self._noise_args(state, flat)
         return bocpd_kernel.step(errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory,
                                  noise_var, state["w"].reshape(per_run), state["n"].reshape(per_run),
                                  state["m"].reshape((self.slots, 2, streams)), self.hazard, self._kappa, TINY,
                                  correction.reshape(streams, 2), work("e", flat), work("r", flat),
                                  work("group", (bocpd_kernel.work_size(self.slots),)))
+
+    @staticmethod
+    def _contiguous(state: dict[str, np.ndarray]) -> None:
+        """A masked step's state (copies, written back from ``state``) made contiguous, as the fused
+        steps' vector loads need."""
+        for name, values in state.items():
+            if not values.flags.c_contiguous:
+                state[name] = np.ascontiguousarray(values)
 
     def _noise_args(self, state: dict[str, np.ndarray], flat: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:
         """The fused steps' noise arguments ``(last, dvar, noise_var)``: the online estimate's state,

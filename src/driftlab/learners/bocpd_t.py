@@ -181,10 +181,8 @@ class StudentBOCPD(BOCPD):
         streams = count.size
         flat, per_run, per_axis = (2, streams), (self.slots, streams), (self.slots, 2, streams)
         work = self._work
-        for name, values in state.items():  # a masked step's copies (written back from ``state``): contiguous
-            if not values.flags.c_contiguous:
-                state[name] = np.ascontiguousarray(values)
-        # A and 1/(κ + 1) by run length, up to the longest run after this step and its next A
+        self._contiguous(state)
+        # A by run length, up to the longest run after this step and its next A
         longest = min(int(count.max(initial=0)) + 2, bocpd_t_kernel.TABLE_MAX)
         table = self._run_table
         if table is None or table.shape[0] < longest:
