@@ -116,9 +116,9 @@ def spare(x, start):  # pragma: no cover - compiled
 @numba.njit(**JIT_OPTIONS)
 def _groups(stop, w, n, m, hazard, kappa, tiny, correction, e, r, work):  # pragma: no cover - compiled
     """The step of the streams up to ``stop`` (a multiple of ``LANES``), eight at a time, lane by lane
-    the operations of the NumPy reference (:mod:`driftlab.simd`).  (One loop, with no function of
-    arrays inlined into it: each would count references to its arrays, atomically, at every eight
-    streams.)"""
+    the operations of the NumPy reference (:mod:`driftlab.simd`).  (The group's body is written in the
+    loop, and the functions inlined into it are straight-line code: around a branch numba would
+    count a reference to each of a function's arrays, atomically, at every eight streams.)"""
     slots = w.shape[0]
     lanes = simd.LANES
     inv_r_at, totals = _at(WORK_ROWS, 0, slots), _at(WORK_ROWS, 2, slots)
@@ -150,42 +150,76 @@ def _groups(stop, w, n, m, hazard, kappa, tiny, correction, e, r, work):  # prag
             total = simd.load(work, totals)
         # 3. the runs' probabilities normalised, the estimate (the runs grown by the sample), the
         #    pruning; every run grown, the least probable's place to a new run
-        total = 1.0 / total
-        est0, est1 = simd.splat(0.0), simd.splat(0.0)
-        for k in range(slots):
-            at = _at(_U, k, slots)
-            u = simd.load(work, at) * total
-            simd.store(work, at, u)
-            gk = simd.load(work, _at(_G, k, slots))
-            mk = simd.load(m, (k, 0, i))
-            est0 = est0 + u * (mk + (e0 - mk) * gk)
-            mk = simd.load(m, (k, 1, i))
-            est1 = est1 + u * (mk + (e1 - mk) * gk)
+        est0, est1 = estimate(work, _at(_U, 0, slots), _at(_G, 0, slots), slots, total, m, e0, e1, i)
         keep = 1.0 - hazard
-        w_low = simd.load(work, _at(_U, 0, slots)) * keep
-        w_high = w_low
-        low, high = simd.splat(0.0), simd.splat(0.0)
-        for k in range(1, slots):
-            v = simd.load(work, _at(_U, k, slots)) * keep
-            below, above = v < w_low, v > w_high
-            place = float(k)
-            low, high = simd.where(below, place, low), simd.where(above, place, high)
-            w_low, w_high = simd.where(below, v, w_low), simd.where(above, v, w_high)
-        merged = w_high + w_low
+        low, high, merged = find_runs(work, _at(_U, 0, slots), slots, keep)
         for k in range(slots):
-            place = float(k)
-            new, top = low == place, high == place
-            v = simd.load(work, _at(_U, k, slots)) * keep
-            simd.store(w, (k, i), simd.where(new, hazard, simd.where(top, merged, v)))
-            gk = simd.load(work, _at(_G, k, slots))
-            simd.store(n, (k, i), simd.where(new, kappa, simd.load(n, (k, i)) + 1.0))
-            mk = simd.load(m, (k, 0, i))
-            simd.store(m, (k, 0, i), simd.where(new, est0, mk + (e0 - mk) * gk))
-            mk = simd.load(m, (k, 1, i))
-            simd.store(m, (k, 1, i), simd.where(new, est1, mk + (e1 - mk) * gk))
-        for lane in range(lanes):
-            correction[i + lane, 0] = simd.lane(est0, lane)
-            correction[i + lane, 1] = simd.lane(est1, lane)
+            grow_run(w, n, m, work, _at(_U, k, slots), _at(_G, k, slots), k, i, low, high, merged, hazard, keep,
+                     kappa, e0, e1, est0, est1)
+        store_correction(correction, i, est0, est1)
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def estimate(work, u0, g0, slots, total, m, e0, e1, i):  # pragma: no cover - compiled
+    """The runs' probabilities (``slots`` vectors of ``work`` from ``u0``) normalised by their
+    ``total``, in place, and the estimate: the runs' means grown by the sample (the errors ``e0``,
+    ``e1``; ``1/(n + 1)`` the vectors from ``g0``) averaged, per axis.  Shared by both BOCPD steps,
+    as :func:`find_runs`, :func:`grow_run` and :func:`store_correction` are."""
+    inverse = 1.0 / total
+    est0, est1 = simd.splat(0.0), simd.splat(0.0)
+    for k in range(slots):
+        at = u0 + k * simd.LANES
+        u = simd.load(work, at) * inverse
+        simd.store(work, at, u)
+        gk = simd.load(work, g0 + k * simd.LANES)
+        mk = simd.load(m, (k, 0, i))
+        est0 = est0 + u * (mk + (e0 - mk) * gk)
+        mk = simd.load(m, (k, 1, i))
+        est1 = est1 + u * (mk + (e1 - mk) * gk)
+    return est0, est1
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def find_runs(work, u0, slots, keep):  # pragma: no cover - compiled
+    """The least and the most probable run after the hazard (``keep`` = 1 − hazard; the first of
+    equals, NumPy's tie rule), as places (floats), and the sum of their probabilities."""
+    w_low = simd.load(work, u0) * keep
+    w_high = w_low
+    low, high = simd.splat(0.0), simd.splat(0.0)
+    for k in range(1, slots):
+        v = simd.load(work, u0 + k * simd.LANES) * keep
+        below, above = v < w_low, v > w_high
+        place = float(k)
+        low, high = simd.where(below, place, low), simd.where(above, place, high)
+        w_low, w_high = simd.where(below, v, w_low), simd.where(above, v, w_high)
+    return low, high, w_high + w_low
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def grow_run(w, n, m, work, u_at, g_at, k, i, low, high, merged, hazard, keep, kappa, e0, e1, est0,
+             est1):  # pragma: no cover - compiled
+    """Run ``k``'s probability after the hazard and the pruning (``hazard`` where it is the least
+    probable, whose place a new run takes; the least and most probable's together where it is the
+    most probable), its ``n`` and ``m`` grown by the sample — or the new run's, ``kappa`` and the
+    estimate."""
+    place = float(k)
+    new = low == place
+    v = simd.load(work, u_at) * keep
+    simd.store(w, (k, i), simd.where(new, hazard, simd.where(high == place, merged, v)))
+    gk = simd.load(work, g_at)
+    simd.store(n, (k, i), simd.where(new, kappa, simd.load(n, (k, i)) + 1.0))
+    mk = simd.load(m, (k, 0, i))
+    simd.store(m, (k, 0, i), simd.where(new, est0, mk + (e0 - mk) * gk))
+    mk = simd.load(m, (k, 1, i))
+    simd.store(m, (k, 1, i), simd.where(new, est1, mk + (e1 - mk) * gk))
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def store_correction(correction, i, est0, est1):  # pragma: no cover - compiled
+    """The estimate into rows ``i`` to ``i + LANES`` of ``correction`` ``(N, 2)``."""
+    for lane in range(simd.LANES):
+        correction[i + lane, 0] = simd.lane(est0, lane)
+        correction[i + lane, 1] = simd.lane(est1, lane)
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)

@@ -51,7 +51,7 @@ from numba.extending import intrinsic
 
 from driftlab import simd
 from driftlab.kernel import JIT_OPTIONS
-from driftlab.learners.bocpd_kernel import exp32v, prepare, spare
+from driftlab.learners.bocpd_kernel import estimate, exp32v, find_runs, grow_run, prepare, spare, store_correction
 from driftlab.learners.log64 import BIAS, C1, C2, EXPONENT_SHIFT, HALF_EXPONENT, KEEP, SQRT_HALF, P, Q
 
 _P0, _P1, _P2, _P3, _P4, _P5 = P
@@ -188,9 +188,10 @@ def _at(row, k, slots):  # pragma: no cover - compiled
 def _groups(stop, w, n, m, b, logb, a, hazard, kappa, alpha0, a0, tiny, correction, table, e, r,
             work):  # pragma: no cover - compiled
     """The step of the streams up to ``stop`` (a multiple of ``LANES``), eight at a time, lane by lane the
-    operations of the NumPy reference (:mod:`driftlab.simd`); ``work`` of :func:`work_size`.  (One
-    loop, with no function of arrays inlined into it: each would count references to its arrays,
-    atomically, at every eight streams.)"""
+    operations of the NumPy reference (:mod:`driftlab.simd`); ``work`` of :func:`work_size`.  (The
+    group's body is written in the loop, and the functions inlined into it are straight-line code:
+    around a branch numba would count a reference to each of a function's arrays, atomically, at
+    every eight streams.)"""
     slots = w.shape[0]
     lanes = simd.LANES
     last = table.shape[0] - 2  # the longest run looked up (its next A is the table's last)
@@ -247,47 +248,19 @@ def _groups(stop, w, n, m, b, logb, a, hazard, kappa, alpha0, a0, tiny, correcti
             total = simd.load(work, totals)
         # 3. the probabilities normalised, the estimate (the runs grown by the sample), the pruning;
         #    every run grown — A, κ, log(β_x β_y), m, β — or a new run in the least probable's place
-        total = 1.0 / total
-        est0, est1 = simd.splat(0.0), simd.splat(0.0)
-        for k in range(slots):
-            at = _at(_U, k, slots)
-            u = simd.load(work, at) * total
-            simd.store(work, at, u)
-            gk = simd.load(work, _at(_G, k, slots))
-            mk = simd.load(m, (k, 0, i))
-            est0 = est0 + u * (mk + (e0 - mk) * gk)
-            mk = simd.load(m, (k, 1, i))
-            est1 = est1 + u * (mk + (e1 - mk) * gk)
+        est0, est1 = estimate(work, _at(_U, 0, slots), _at(_G, 0, slots), slots, total, m, e0, e1, i)
         log_prior = simd.load(work, _at(_LN, slots, slots))
         keep = 1.0 - hazard
-        w_low = simd.load(work, _at(_U, 0, slots)) * keep
-        w_high = w_low
-        low, high = simd.splat(0.0), simd.splat(0.0)
-        for k in range(1, slots):
-            v = simd.load(work, _at(_U, k, slots)) * keep
-            below, above = v < w_low, v > w_high
-            place = float(k)
-            low, high = simd.where(below, place, low), simd.where(above, place, high)
-            w_low, w_high = simd.where(below, v, w_low), simd.where(above, v, w_high)
-        merged = w_high + w_low
+        low, high, merged = find_runs(work, _at(_U, 0, slots), slots, keep)
         for k in range(slots):
-            place = float(k)
-            new, top = low == place, high == place
-            v = simd.load(work, _at(_U, k, slots)) * keep
-            simd.store(w, (k, i), simd.where(new, hazard, simd.where(top, merged, v)))
+            new = low == float(k)
             simd.store(a, (k, i), simd.where(new, a0, simd.load(work, _at(_AN, k, slots))))
             simd.store(logb, (k, i), simd.where(new, log_prior, simd.load(work, _at(_LN, k, slots))))
             simd.store(b, (k, 0, i), simd.where(new, r0 * alpha0, simd.load(work, _at(_BN, k, slots))))
             simd.store(b, (k, 1, i), simd.where(new, r1 * alpha0, simd.load(work, _at(_BN + 1, k, slots))))
-            gk = simd.load(work, _at(_G, k, slots))
-            simd.store(n, (k, i), simd.where(new, kappa, simd.load(n, (k, i)) + 1.0))
-            mk = simd.load(m, (k, 0, i))
-            simd.store(m, (k, 0, i), simd.where(new, est0, mk + (e0 - mk) * gk))
-            mk = simd.load(m, (k, 1, i))
-            simd.store(m, (k, 1, i), simd.where(new, est1, mk + (e1 - mk) * gk))
-        for lane in range(lanes):
-            correction[i + lane, 0] = simd.lane(est0, lane)
-            correction[i + lane, 1] = simd.lane(est1, lane)
+            grow_run(w, n, m, work, _at(_U, k, slots), _at(_G, k, slots), k, i, low, high, merged, hazard, keep,
+                     kappa, e0, e1, est0, est1)
+        store_correction(correction, i, est0, est1)
 
 
 @numba.njit(**JIT_OPTIONS)
