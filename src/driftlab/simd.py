@@ -266,50 +266,30 @@ def floor(typingctx, x):
     return x(x), codegen
 
 
-def _conversion(source: Vec, target: Vec, how: str):
+def _conversion(targets: dict, how: str, doc: str):
+    """An intrinsic converting a vector of each type in ``targets`` to its target by the LLVM
+    instruction ``how`` (a method of llvmlite's IR builder)."""
     def make(typingctx, x):
-        if x != source:
-            raise numba.core.errors.TypingError(f"cannot convert {x} to {target}")
+        target = targets.get(x)
+        if target is None:
+            raise numba.core.errors.TypingError(f"cannot convert {x} by {how}")
 
         def codegen(context, builder, sig, args):
             return getattr(builder, how)(args[0], context.get_value_type(target))
 
         return target(x), codegen
+    make.__doc__ = doc
     return intrinsic(make)
 
 
-to_f32 = _conversion(f64v, f32v, "fptrunc")
-to_f32.__doc__ = "float64 lanes rounded to float32 (as ``np.float32(x)``)."
-to_f64 = _conversion(f32v, f64v, "fpext")
-to_f64.__doc__ = "float32 lanes as float64 (exact)."
-to_i32 = _conversion(f32v, i32v, "fptosi")
-to_i32.__doc__ = "float32 lanes truncated to int32 (as ``np.int32(x)``)."
-
-
-@intrinsic
-def bits(typingctx, x):
-    """The integer vector with ``x``'s bits (:data:`f64v` → :data:`i64v`, :data:`f32v` → :data:`i32v`)."""
-    target = {f64v: i64v, f32v: i32v}.get(x)
-    if target is None:
-        raise numba.core.errors.TypingError(f"bits of {x}")
-
-    def codegen(context, builder, sig, args):
-        return builder.bitcast(args[0], context.get_value_type(target))
-
-    return target(x), codegen
-
-
-@intrinsic
-def from_bits(typingctx, x):
-    """The float vector whose bits are ``x``'s (:data:`i64v` → :data:`f64v`, :data:`i32v` → :data:`f32v`)."""
-    target = {i64v: f64v, i32v: f32v}.get(x)
-    if target is None:
-        raise numba.core.errors.TypingError(f"from_bits of {x}")
-
-    def codegen(context, builder, sig, args):
-        return builder.bitcast(args[0], context.get_value_type(target))
-
-    return target(x), codegen
+to_f32 = _conversion({f64v: f32v}, "fptrunc", "float64 lanes rounded to float32 (as ``np.float32(x)``).")
+to_f64 = _conversion({f32v: f64v}, "fpext", "float32 lanes as float64 (exact).")
+to_i32 = _conversion({f32v: i32v}, "fptosi", "float32 lanes truncated to int32 (as ``np.int32(x)``).")
+bits = _conversion({f64v: i64v, f32v: i32v}, "bitcast",
+                   "The integer vector with ``x``'s bits (:data:`f64v` → :data:`i64v`, :data:`f32v` → :data:`i32v`).")
+from_bits = _conversion({i64v: f64v, i32v: f32v}, "bitcast",
+                        "The float vector whose bits are ``x``'s (:data:`i64v` → :data:`f64v`, :data:`i32v` → "
+                        ":data:`f32v`).")
 
 
 @intrinsic
