@@ -451,13 +451,14 @@ def test_the_fused_noise_estimate_is_the_reference_bit_for_bit(small_batches_fus
     from driftlab.kernel import use_kernel
     from driftlab.learners.noise_scale import update_noise_scale
 
-    errors = np.random.default_rng(13).standard_t(3, size=(300, 2, 7)) * 2.0
+    streams = 19  # two groups of eight (the fused loop's vectors) and three one by one
+    errors = np.random.default_rng(13).standard_t(3, size=(300, 2, streams)) * 2.0
     got = {}
     for kernel in ("numpy", "numba"):
         with use_kernel(kernel):
-            last, dvar, seen = np.zeros((2, 7)), np.zeros((2, 7)), []
+            last, dvar, seen = np.zeros((2, streams)), np.zeros((2, streams)), []
             for t, e in enumerate(errors):
-                count = np.full(7, t) if t < 150 else np.arange(7) * 30 + t  # in step, then out of step
+                count = np.full(streams, t) if t < 150 else np.arange(streams) * 30 + t  # in step, then out of step
                 seen.append(update_noise_scale(e, count, last, dvar, 100).copy())
             got[kernel] = np.array(seen)
     np.testing.assert_array_equal(got["numba"], got["numpy"])

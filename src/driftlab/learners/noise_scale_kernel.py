@@ -9,12 +9,15 @@ order of operations (the clip level ``CLIP² v``, the factor ``1/κ`` as a produ
 from __future__ import annotations
 
 import numba
+import numpy as np
 
+from driftlab import simd
 from driftlab.kernel import JIT_OPTIONS
 from driftlab.learners.noise_limits import CLIP, KAPPA, MIN_VARIANCE
 
 _CAP = CLIP**2
 _INV_KAPPA = 1.0 / KAPPA
+_TWO_52, _TWO_52_BITS = 2.0**52, np.int64(0x4330000000000000)
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -26,10 +29,30 @@ def steady_update(v, d, weight):  # pragma: no cover - compiled
 
 @numba.njit(**JIT_OPTIONS)
 def update(errors, count, last, dvar, memory, out):  # pragma: no cover - compiled
-    """In place, for flat arrays: ``errors``, ``last``, ``dvar``, ``out`` ``(2, N)``; ``count`` ``(N,)``."""
+    """In place, for flat arrays: ``errors``, ``last``, ``dvar``, ``out`` ``(2, N)``; ``count`` ``(N,)``.
+    Eight streams at a time in explicit vectors (:mod:`driftlab.simd`: the loop's branches and its
+    integer count kept the compiler's loop scalar, 1.3 ns a value), the last ``N mod 8`` one by one;
+    the same operations either way."""
     streams = count.shape[0]
+    whole = streams - streams % simd.LANES
+    for i in range(0, whole, simd.LANES):
+        c = simd.from_bits(simd.load(count, i) | _TWO_52_BITS) - _TWO_52  # the count as a float (0 ≤ c < 2^52)
+        bounded = simd.where(1.0 > c, 1.0, c)
+        weight = simd.where(c < 1.0, 0.0, 1.0 / simd.where(float(memory) < bounded, float(memory), bounded))
+        for a in range(2):
+            e = simd.load(errors, (a, i))
+            d = e - simd.load(last, (a, i))
+            d2 = d * d
+            v = simd.load(dvar, (a, i))
+            cap = v * _CAP
+            t = simd.where(c < 2.0, d2, simd.where(d2 <= cap, d2, cap) * _INV_KAPPA)
+            v = v + (t - v) * weight
+            simd.store(dvar, (a, i), v)
+            simd.store(last, (a, i), e)
+            s = v * 0.5
+            simd.store(out, (a, i), simd.where(s >= MIN_VARIANCE, s, MIN_VARIANCE))
     for a in range(2):
-        for i in range(streams):
+        for i in range(whole, streams):
             c = count[i]
             d = errors[a, i] - last[a, i]
             d2 = d * d
