@@ -123,52 +123,66 @@ def test_the_fused_kernel_gives_the_numpy_references_results(params, small_batch
     assert np.isfinite(out["numba"]).all()
 
 
-def test_the_fused_steps_run_table_gives_the_recurrences_values_bit_for_bit(monkeypatch, small_batches_fused):
-    """The fused step looks ``A`` and ``1/(κ + 1)`` up by run length; with a table of 16 runs the
-    longer runs' rows take the recurrence: the same corrections to the bit, and the reference's to
-    rounding."""
-    import driftlab.learners.bocpd_t_kernel as bocpd_t_kernel
+def test_runs_past_the_table_take_the_asymptotic_a_in_both_steps(monkeypatch, small_batches_fused):
+    """``A`` is looked up by run length; past ``TABLE_MAX`` samples it is ``a_far``'s.  With a table of 16
+    runs the longer runs take it: both steps the same corrections (to the bit), and the full table's
+    to 1e-4 (``a_far`` is within 2e-5 of ``A`` from 16 samples on, within a float32 rounding at 2^20)."""
+    from driftlab.learners import bocpd_t
 
     rng = np.random.default_rng(5)
     errors = rng.normal([2.0, -1.0], 1.5, (80, 30, 2))
     errors[40:, :10] += 6.0
     out = {}
-    for label, kernel, table_max in (("table", "numba", None), ("short", "numba", 16), ("numpy", "numpy", None)):
+    for label, kernel, table_max in (("full", "numba", None), ("short", "numba", 16), ("numpy", "numpy", 16)):
         if table_max is not None:
-            monkeypatch.setattr(bocpd_t_kernel, "TABLE_MAX", table_max)
+            monkeypatch.setattr(bocpd_t, "TABLE_MAX", table_max)
         with use_kernel(kernel):
             learner = make_learner("bocpd-t", prior_sd=5.0).reset(30)  # κ₀ = 0.04, not a binary fraction
             out[label] = np.array([learner.update(e) for e in errors])
-    np.testing.assert_array_equal(out["short"].view(np.int64), out["table"].view(np.int64))
-    np.testing.assert_allclose(out["table"], out["numpy"], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(out["short"].view(np.int64), out["numpy"].view(np.int64))
+    np.testing.assert_allclose(out["short"], out["full"], rtol=1e-4, atol=1e-4)
+    kappa, alpha0 = 0.04, 1.0
+    table = bocpd_t.a_table(2**20, kappa, alpha0)
+    for j in (16, 1000, 2**20 - 1):
+        far = bocpd_t.a_far(np.array([kappa + j], np.float32), np.float32(kappa), np.float32(alpha0))
+        assert abs(float(far[0]) - float(table[j])) < (2e-5 if j == 16 else 4 * np.spacing(np.float32(table[j])))
 
 
-def test_the_logarithm_is_within_an_ulp_and_the_fused_one_is_the_references_bit_for_bit():
-    """Cephes' log written out: within an ulp of NumPy's; the fused step's scalar form (its run table's)
-    and vector form (eight lanes, its predictives') the same operations, to the bit."""
+def test_the_logarithms_are_within_an_ulp_and_the_fused_ones_the_references_bit_for_bit():
+    """Cephes' double ``log`` (a new run's log β₀_x β₀_y), its single ``logf`` and the ``log1p`` from
+    it (the predictives'): within an ulp or two of NumPy's, and the fused step's vector forms the
+    same operations, to the bit."""
     import numba
 
     from driftlab import simd
-    from driftlab.learners.bocpd_t_kernel import log64 as fused_log64
-    from driftlab.learners.bocpd_t_kernel import log64v
+    from driftlab.learners.bocpd_t_kernel import log1p32v, log32v, log64v
+    from driftlab.learners.logf import log1p32, log32
 
     @numba.njit
-    def fused(x, out):
-        for i in range(x.size):
-            out[i] = fused_log64(x[i])
-
-    @numba.njit
-    def vector(x, out):
+    def vector(x, x32, t32, out, out32, out1p):
         for i in range(0, x.size, simd.LANES):
             simd.store(out, i, log64v(simd.load(x, i)))
+            simd.store(out32, i, log32v(simd.load(x32, i)))
+            simd.store(out1p, i, log1p32v(simd.load(t32, i)))
 
     rng = np.random.default_rng(17)
     x = np.concatenate([np.exp(rng.uniform(-700.0, 700.0, 5000)), 1.0 + rng.random(2002) * 1e-6,
                         [1.0, 2.0, 0.5, np.sqrt(0.5), np.nextafter(np.sqrt(0.5), 1.0), 2.2250738585072014e-308]])
-    assert x.size % simd.LANES == 0
-    ours = log64(x)
-    for form in (fused, vector):
-        got = np.empty_like(x)
-        form(x, got)
-        np.testing.assert_array_equal(got.view(np.int64), ours.view(np.int64))
-    assert np.all(np.abs(ours - np.log(x)) <= np.spacing(np.abs(np.log(x))) + 1e-300)
+    x = x[: x.size - x.size % simd.LANES]
+    x32 = np.exp(rng.uniform(-80.0, 80.0, x.size)).astype(np.float32)
+    x32[:4] = [1.0, 2.0, np.inf, np.float32(np.sqrt(0.5))]
+    t32 = (10.0 ** rng.uniform(-12.0, 32.0, x.size)).astype(np.float32)
+    t32[:3] = [0.0, 1e-30, np.inf]
+    got, got32, got1p = np.empty_like(x), np.empty_like(x32), np.empty_like(t32)
+    vector(x, x32, t32, got, got32, got1p)
+    np.testing.assert_array_equal(got.view(np.int64), log64(x).view(np.int64))
+    np.testing.assert_array_equal(got32.view(np.int32), log32(x32).view(np.int32))
+    np.testing.assert_array_equal(got1p.view(np.int32), log1p32(t32).view(np.int32))
+    assert np.all(np.abs(log64(x) - np.log(x)) <= np.spacing(np.abs(np.log(x))) + 1e-300)
+    finite = np.isfinite(x32)
+    exact = np.log(x32[finite].astype(np.float64))
+    assert np.all(np.abs(log32(x32[finite]) - exact) <= np.spacing(np.abs(exact).astype(np.float32)))
+    assert log32(np.array([np.inf], np.float32))[0] == np.float32(128 * np.log(2.0))
+    small = t32 < 1e30
+    exact = np.log1p(t32[small].astype(np.float64))
+    assert np.all(np.abs(log1p32(t32[small]) - exact) <= 2.5e-7 * exact)

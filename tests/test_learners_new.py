@@ -436,9 +436,8 @@ def test_the_fused_single_precision_exponential_is_the_references_bit_for_bit():
             simd.store(out, i, exp32v(simd.load(x, i)))
 
     rng = np.random.default_rng(17)
-    x = np.concatenate([np.linspace(-120.0, 0.0, 4001), -rng.chisquare(2, 2003) / 2, [0.0, -0.0, -1e-30, -200.0]])
-    x = x.astype(np.float32)
-    assert x.size % simd.LANES == 0
+    x = np.concatenate([[0.0, -0.0, -1e-30, -200.0], np.linspace(-120.0, 0.0, 4001), -rng.chisquare(2, 2003) / 2])
+    x = x[: x.size - x.size % simd.LANES].astype(np.float32)
     got = np.empty_like(x)
     fused(x, got)
     np.testing.assert_array_equal(got.view(np.int32), exp32(x.copy()).view(np.int32))

@@ -39,7 +39,7 @@ from numba.core import cgutils
 from numba.core.typing.templates import AbstractTemplate, infer_global, signature
 from numba.extending import intrinsic, lower_builtin, models, register_model
 
-LANES = 8
+LANES = 16
 
 
 class Vec(types.Type):
@@ -332,21 +332,38 @@ def all_lanes(typingctx, mask):
 
 @intrinsic
 def gather(typingctx, table, index):
-    """Per lane ``table[index]`` (a 1-D contiguous float64 array, an :data:`i64v` of valid indices)."""
-    if index != i64v or _check_array(table, types.intp) != f64v:
+    """Per lane ``table[index]`` (a 1-D contiguous array of a vector's element type, an :data:`i64v`
+    or :data:`i32v` of valid indices): one load a lane."""
+    if index not in (i64v, i32v) or not isinstance(table, types.Array):
         raise numba.core.errors.TypingError(f"gather({table}, {index})")
+    vec = _check_array(table, types.intp)
 
     def codegen(context, builder, sig, args):
         data = context.make_array(sig.args[0])(context, builder, args[0]).data
-        out = ir.Constant(context.get_value_type(f64v), ir.Undefined)
+        out = ir.Constant(context.get_value_type(vec), ir.Undefined)
         for j in range(LANES):
             at = ir.Constant(ir.IntType(32), j)
-            value = builder.load(builder.gep(data, [builder.extract_element(args[1], at)]))
-            out = builder.insert_element(out, value, at)
+            offset = builder.extract_element(args[1], at)
+            if index == i32v:
+                offset = builder.sext(offset, ir.IntType(64))
+            out = builder.insert_element(out, builder.load(builder.gep(data, [offset])), at)
         return out
 
-    return f64v(table, index), codegen
+    return vec(table, index), codegen
+
+
+@intrinsic
+def zeros_like(typingctx, x):
+    """A vector of ``x``'s type, every lane 0."""
+    if not isinstance(x, Vec):
+        raise numba.core.errors.TypingError(f"zeros_like of {x}")
+
+    def codegen(context, builder, sig, args):
+        return ir.Constant(context.get_value_type(x), None)
+
+    return x(x), codegen
 
 
 __all__ = ["LANES", "Vec", "all_lanes", "any_lane", "bits", "f32v", "f64v", "floor", "from_bits", "gather", "i32v",
-           "i64v", "lane", "load", "maskv", "maximum", "splat", "store", "to_f32", "to_f64", "to_i32", "where"]
+           "i64v", "lane", "load", "maskv", "maximum", "splat", "store", "to_f32", "to_f64", "to_i32", "where",
+           "zeros_like"]

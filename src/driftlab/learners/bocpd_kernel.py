@@ -106,7 +106,7 @@ def spare(x, start):  # pragma: no cover - compiled
     streams = x.shape[-1]
     rows = x.size // streams
     flat = x.reshape((rows, streams))
-    out = np.empty((rows, simd.LANES))
+    out = np.empty((rows, simd.LANES), x.dtype)
     for row in range(rows):
         for j in range(simd.LANES):
             out[row, j] = flat[row, min(start + j, streams - 1)]
@@ -166,7 +166,7 @@ def estimate(work, u0, g0, slots, total, m, e0, e1, i):  # pragma: no cover - co
     ``e1``; ``1/(n + 1)`` the vectors from ``g0``) averaged, per axis.  Shared by both BOCPD steps,
     as :func:`find_runs`, :func:`grow_run` and :func:`store_correction` are."""
     inverse = 1.0 / total
-    est0, est1 = simd.splat(0.0), simd.splat(0.0)
+    est0, est1 = simd.zeros_like(total), simd.zeros_like(total)
     for k in range(slots):
         at = u0 + k * simd.LANES
         u = simd.load(work, at) * inverse
@@ -185,7 +185,7 @@ def find_runs(work, u0, slots, keep):  # pragma: no cover - compiled
     equals, NumPy's tie rule), as places (floats), and the sum of their probabilities."""
     w_low = simd.load(work, u0) * keep
     w_high = w_low
-    low, high = simd.splat(0.0), simd.splat(0.0)
+    low, high = simd.zeros_like(w_low), simd.zeros_like(w_low)  # places, in the weights' precision
     for k in range(1, slots):
         v = simd.load(work, u0 + k * simd.LANES) * keep
         below, above = v < w_low, v > w_high

@@ -65,7 +65,6 @@ log space, as in ``bocpd``.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -73,8 +72,57 @@ import numpy as np
 from driftlab.learners.bocpd import BOCPD, TINY
 from driftlab.learners.expf import exp32
 from driftlab.learners.log64 import log64
+from driftlab.learners.logf import log1p32, log32
 from driftlab.learners.stateful import Layout
 from driftlab.validate import check_number
+
+_F32 = np.float32
+#: The longest run whose ``A`` is looked up (4 bytes a sample: 4 MB; 9.7 h at 30 samples/s); longer
+#: runs' by :func:`a_far`.
+TABLE_MAX = 2**20
+#: Errors are taken within ±this (in the errors' unit) — single precision holds the squares of a
+#: segment's errors summed over 10⁸ samples below its largest number.
+ERROR_MAX = 1e12
+
+
+def a_table(length: int, kappa: float, alpha0: float) -> np.ndarray:
+    """``(length,)`` float32: ``A(j) = 2 [log Γ(α + ½) − log Γ(α)] + log(κ/(κ + 1))`` of a run of ``j``
+    samples (``α = α₀ + j/2``, ``κ = κ₀ + j``), in double precision, rounded."""
+    from scipy.special import gammaln
+
+    j = np.arange(length, dtype=np.float64)
+    alpha, kappa_j = alpha0 + 0.5 * j, kappa + j
+    return (2.0 * (gammaln(alpha + 0.5) - gammaln(alpha)) + np.log(kappa_j / (kappa_j + 1.0))).astype(np.float32)
+
+
+def a_far(n: np.ndarray, kappa: np.float32, alpha0: np.float32) -> np.ndarray:
+    """``A`` of runs of :data:`TABLE_MAX` samples or more (float32 ``n = κ``): ``log α − 1/(4α) −
+    log(1 + 1/κ)``, within 1e-17 of the exact (the next term is ``1/(96 α³)``)."""
+    alpha = (n - kappa) * _F32(0.5) + alpha0
+    return log32(alpha) - _F32(0.25) / alpha - log1p32(_F32(1.0) / n)
+
+
+def log_space(w: np.ndarray, logp: np.ndarray) -> np.ndarray:
+    """Runs' weights ``w·e^{log p}`` (float32, ``(slots, streams)``) relative to the most probable,
+    by their logarithms: for streams whose every probable run predicted the sample hopelessly."""
+    with np.errstate(divide="ignore"):
+        logw = np.where(w > 0, log32(np.where(w > 0, w, _F32(1.0))) + logp, _F32(-np.inf))
+    logw -= logw.max(axis=0)
+    return exp32(logw)
+
+
+def _run_sum(x: np.ndarray) -> np.ndarray:
+    """The sum over the runs (the first axis), added in the runs' order (the fused step's)."""
+    total = x[0].copy()
+    for k in range(1, len(x)):
+        total += x[k]
+    return total
+
+
+def _log_product(b: np.ndarray) -> np.ndarray:
+    """``log(β_x β_y)`` in double precision of float32 ``β`` ``(runs, 2) + batch``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return log64(b[:, 0].astype(np.float64) * b[:, 1])
 
 
 class StudentBOCPD(BOCPD):
@@ -100,24 +148,39 @@ class StudentBOCPD(BOCPD):
         super().__init__(hazard=hazard, slots=slots, prior_sd=prior_sd, noise_sd=noise_sd, memory=memory)
         self.prior_dof = check_number("prior_dof", prior_dof, low=0.0, low_open=True)
         self._alpha = 0.5 * self.prior_dof
-        # A(0) = 2 [log Γ(α₀ + ½) − log Γ(α₀)] + log(κ₀/(κ₀ + 1)): a new run's
-        self._a0 = 2.0 * (math.lgamma(self._alpha + 0.5) - math.lgamma(self._alpha)) \
-            + math.log(self._kappa / (self._kappa + 1.0))
-        self._run_table: np.ndarray | None = None  # the fused step's (bocpd_t_kernel.run_table)
+        self._run_table: np.ndarray | None = None  # a_table's, grown as the runs grow
 
     def params(self) -> dict[str, Any]:
         return {"hazard": self.hazard, "slots": self.slots, "prior_sd": self.prior_sd, "prior_dof": self.prior_dof,
                 "noise_sd": self.noise_sd, "memory": self.memory}
 
+    #: The runs' state in single precision (the log of ``β_x β_y``, a sum over the run's samples, in double).
+    _dtypes = {"w": np.float32, "n": np.float32, "m": np.float32, "b": np.float32}
+
     def _layout(self) -> Layout:
-        # BOCPD's (w, n = κ, m) and per run β (axis-first, (slots, 2) + batch), log(β_x β_y) and A(n);
+        # BOCPD's (w, n = κ, m) and per run β (axis-first, (slots, 2) + batch) and log(β_x β_y);
         # until a stream's first difference β holds only its samples' part (its prior is added then)
         k = self.slots
-        return {**super()._layout(), "b": ((k, 2), ()), "logb": ((k,), ()), "a": ((k,), ())}
+        return {**super()._layout(), "b": ((k, 2), ()), "logb": ((k,), ())}
 
-    def _initialise(self, state: dict[str, np.ndarray]) -> None:
-        super()._initialise(state)
-        state["a"][...] = self._a0
+    def _a(self, n: np.ndarray) -> np.ndarray:
+        """``A(n)`` of runs with ``κ = n`` (float32): looked up in :func:`a_table`'s values, past
+        :data:`TABLE_MAX` samples by :func:`a_far`."""
+        j = (n - _F32(self._kappa)).astype(np.int64)
+        longest = int(j.max(initial=0)) + 1
+        table = self._a_table(min(longest, TABLE_MAX))
+        near = table[np.minimum(j, table.size - 1)]
+        if longest <= TABLE_MAX:
+            return near
+        return np.where(j < TABLE_MAX, near, a_far(n, _F32(self._kappa), _F32(self._alpha)))
+
+    def _a_table(self, longest: int) -> np.ndarray:
+        """:func:`a_table` of at least ``longest`` runs (kept, grown by doubling)."""
+        table = self._run_table
+        if table is None or table.size < longest:
+            length = min(max(256, 1 << max(longest - 1, 1).bit_length()), TABLE_MAX)
+            table = self._run_table = a_table(length, self._kappa, self._alpha)
+        return table
 
     def _step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
               state: dict[str, np.ndarray]) -> None:
@@ -125,52 +188,49 @@ class StudentBOCPD(BOCPD):
         if begun is None:
             return
         e, r, low = begun
-        work = self._work
-        prior = r * self._alpha  # β₀ of a new run, per axis
+        f32 = np.float32
+        e = np.clip(e, -ERROR_MAX, ERROR_MAX).astype(f32)
+        kappa, alpha0 = f32(self._kappa), f32(self._alpha)
+        prior = r.astype(f32) * alpha0  # β₀ of a new run, per axis
         w, n, m, b, logb = state["w"], state["n"], state["m"], state["b"], state["logb"]
         if low in (0, 1):  # at a stream's first difference every run's β gets its prior
             second = count == 1
             b[...] = np.where(second[None], b + prior[None], b)
-            logb[...] = np.where(second, log64(b[:, 0] * b[:, 1]), logb)
+            logb[...] = np.where(second, _log_product(b), logb)
         # 1. the log predictive of the sample under each run (both axes), less its maximum over the runs
-        grow = 1.0 / (n + 1.0)
+        grow = f32(1.0) / (n + f32(1.0))
         f = n * grow  # κ/(κ + 1)
         d = e - m  # (slots, 2) + batch
-        b_next = b + d * d * (f * 0.5)[:, None]  # β' = β + κ (e − m)²/(2κ')
-        with np.errstate(over="ignore"):  # errors beyond ~1e77: the log saturates at log 2^1024, in both steps
-            log_next = log64(b_next[:, 0] * b_next[:, 1])
-        alpha = (n - self._kappa) * 0.5 + self._alpha
-        logp = state["a"] + alpha * logb - (alpha + 0.5) * log_next
+        delta = d * d * (f * f32(0.5))[:, None]  # β' − β = κ (e − m)²/(2κ')
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # β = 0 before the first difference
+            u = delta / b
+            growth = log1p32(u[:, 0] + u[:, 1] + u[:, 0] * u[:, 1])  # log(β'_x β'_y / β_x β_y)
+        alpha = (n - kappa) * f32(0.5) + alpha0
+        logp = self._a(n) - f32(0.5) * logb.astype(f32) - (alpha + f32(0.5)) * growth
         if low == 0:
-            logp = np.where(count == 0, 0.0, logp)  # one run, and no prior on its noise yet
+            logp = np.where(count == 0, f32(0.0), logp)  # one run, and no prior on its noise yet
         logp -= logp.max(axis=0)
-        pred = exp32(logp.astype(np.float32)).astype(np.float64)
-        fresh = w * pred
-        total = fresh.sum(axis=0)
+        fresh = w * exp32(logp.copy())
+        total = _run_sum(fresh)
         if not total.min(initial=np.inf) > TINY:  # the probable runs predicted it hopelessly: in log space
             lost = ~(total > TINY)
-            with np.errstate(divide="ignore"):
-                logw = np.log(w[:, lost]) + logp[:, lost]
-            logw -= logw.max(axis=0)
-            fresh[:, lost] = np.exp(logw)
-            total = fresh.sum(axis=0)
-        w[...] = fresh * (1.0 / total)
+            fresh[:, lost] = log_space(w[:, lost], logp[:, lost])
+            total = _run_sum(fresh)
+        w[...] = fresh * (f32(1.0) / total)
         # 2. every run grows by the sample
-        state["a"][...] = log64(alpha * alpha * n / (n + 2.0)) - state["a"]
-        n += 1.0
+        n += f32(1.0)
         m += d * grow[:, None]
-        b[...] = b_next
-        logb[...] = log_next
-        estimate = np.einsum("k...,ka...->a...", w, m, out=work("estimate", e.shape))
+        b += delta
+        logb += growth
+        estimate = _run_sum(w[:, None] * m)
         np.moveaxis(correction, -1, 0)[...] = estimate
         # 3. a new run in the least probable's place (BOCPD's pruning); before a stream's first
         #    difference its noise prior is left to be added then
         w *= 1.0 - self.hazard
         if count.size == 0:
             return
-        b_new = prior if low > 0 else np.where(count == 0, 0.0, prior)
-        self._prune(w, [(n, self._kappa), (m, estimate[None]), (b, b_new[None]),
-                        (logb, log64(b_new[0] * b_new[1])[None]), (state["a"], self._a0)])
+        b_new = prior if low > 0 else np.where(count == 0, f32(0.0), prior)
+        self._prune(w, [(n, kappa), (m, estimate[None]), (b, b_new[None]), (logb, _log_product(b_new[None]))])
 
     def _fused_step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
                     state: dict[str, np.ndarray]) -> bool:
@@ -182,16 +242,12 @@ class StudentBOCPD(BOCPD):
         flat, per_run, per_axis = (2, streams), (self.slots, streams), (self.slots, 2, streams)
         work = self._work
         self._contiguous(state)
-        # A by run length, up to the longest run after this step and its next A
-        longest = min(int(count.max(initial=0)) + 2, bocpd_t_kernel.TABLE_MAX)
-        table = self._run_table
-        if table is None or table.shape[0] < longest:
-            length = min(max(256, 1 << (longest - 1).bit_length()), bocpd_t_kernel.TABLE_MAX)
-            table = self._run_table = bocpd_t_kernel.run_table(length, self._kappa, self._alpha, self._a0)
+        longest = int(count.max(initial=0)) + 1  # a run's samples are at most its stream's
+        table = self._a_table(min(longest, TABLE_MAX))
         last, dvar, noise_var = self._noise_args(state, flat)
         return bocpd_t_kernel.step(
             errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory, noise_var,
             state["w"].reshape(per_run), state["n"].reshape(per_run), state["m"].reshape(per_axis),
-            state["b"].reshape(per_axis), state["logb"].reshape(per_run), state["a"].reshape(per_run), self.hazard,
-            self._kappa, self._alpha, self._a0, TINY, correction.reshape(streams, 2), table, work("e", flat),
-            work("r", flat), work("group", (bocpd_t_kernel.work_size(self.slots),)))
+            state["b"].reshape(per_axis), state["logb"].reshape(per_run), self.hazard, _F32(self._kappa),
+            _F32(self._alpha), _F32(TINY), longest > table.size, ERROR_MAX, correction.reshape(streams, 2), table,
+            work("e", flat), work("r", flat), work("group", (bocpd_t_kernel.work_size(self.slots),), np.float32))

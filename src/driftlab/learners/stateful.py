@@ -60,9 +60,12 @@ class ArrayLearner(Learner):
             buffer = self._buffers[key] = np.empty(shape, dtype=dtype)
         return buffer
 
+    #: The state arrays kept in another type than float64 (name → dtype).
+    _dtypes: dict[str, type] = {}
+
     def _allocate(self, batch_shape: tuple[int, ...]) -> None:
         self._buffers = {}
-        self._state = {name: np.zeros(prefix + batch_shape + suffix)
+        self._state = {name: np.zeros(prefix + batch_shape + suffix, dtype=self._dtypes.get(name, np.float64))
                        for name, (prefix, suffix) in self._layout().items()}
         self._initialise(self._state)
 
