@@ -13,7 +13,6 @@ import pytest
 from driftlab.kernel import use_kernel
 from driftlab.learners import StudentBOCPD, make_learner
 from driftlab.learners.checks import check_learner
-from driftlab.learners.log64 import log64
 
 REPS = 1000
 
@@ -149,36 +148,31 @@ def test_runs_past_the_table_take_the_asymptotic_a_in_both_steps(monkeypatch, sm
 
 
 def test_the_logarithms_are_within_an_ulp_and_the_fused_ones_the_references_bit_for_bit():
-    """Cephes' double ``log`` (a new run's log β₀_x β₀_y), its single ``logf`` and the ``log1p`` from
-    it (the predictives'): within an ulp or two of NumPy's, and the fused step's vector forms the
-    same operations, to the bit."""
+    """Cephes' single-precision ``logf`` and the ``log1p`` from it: within an ulp or two of NumPy's,
+    and the fused step's vector forms the same operations, to the bit."""
     import numba
 
     from driftlab import simd
-    from driftlab.learners.bocpd_t_kernel import log1p32v, log32v, log64v
+    from driftlab.learners.bocpd_t_kernel import log1p32v, log32v
     from driftlab.learners.logf import log1p32, log32
 
     @numba.njit
-    def vector(x, x32, t32, out, out32, out1p):
-        for i in range(0, x.size, simd.LANES):
-            simd.store(out, i, log64v(simd.load(x, i)))
+    def vector(x32, t32, out32, out1p):
+        for i in range(0, x32.size, simd.LANES):
             simd.store(out32, i, log32v(simd.load(x32, i)))
             simd.store(out1p, i, log1p32v(simd.load(t32, i)))
 
     rng = np.random.default_rng(17)
-    x = np.concatenate([np.exp(rng.uniform(-700.0, 700.0, 5000)), 1.0 + rng.random(2002) * 1e-6,
-                        [1.0, 2.0, 0.5, np.sqrt(0.5), np.nextafter(np.sqrt(0.5), 1.0), 2.2250738585072014e-308]])
-    x = x[: x.size - x.size % simd.LANES]
-    x32 = np.exp(rng.uniform(-80.0, 80.0, x.size)).astype(np.float32)
-    x32[:4] = [1.0, 2.0, np.inf, np.float32(np.sqrt(0.5))]
-    t32 = (10.0 ** rng.uniform(-12.0, 32.0, x.size)).astype(np.float32)
+    size = 500 * simd.LANES
+    x32 = np.concatenate([np.exp(rng.uniform(-80.0, 80.0, size - 1000)), 1.0 + rng.random(1000) * 1e-5])
+    x32 = x32.astype(np.float32)
+    x32[:5] = [1.0, 2.0, np.inf, np.float32(np.sqrt(0.5)), np.nextafter(np.float32(np.sqrt(0.5)), np.float32(1.0))]
+    t32 = (10.0 ** rng.uniform(-12.0, 32.0, size)).astype(np.float32)
     t32[:3] = [0.0, 1e-30, np.inf]
-    got, got32, got1p = np.empty_like(x), np.empty_like(x32), np.empty_like(t32)
-    vector(x, x32, t32, got, got32, got1p)
-    np.testing.assert_array_equal(got.view(np.int64), log64(x).view(np.int64))
+    got32, got1p = np.empty_like(x32), np.empty_like(t32)
+    vector(x32, t32, got32, got1p)
     np.testing.assert_array_equal(got32.view(np.int32), log32(x32).view(np.int32))
     np.testing.assert_array_equal(got1p.view(np.int32), log1p32(t32).view(np.int32))
-    assert np.all(np.abs(log64(x) - np.log(x)) <= np.spacing(np.abs(np.log(x))) + 1e-300)
     finite = np.isfinite(x32)
     exact = np.log(x32[finite].astype(np.float64))
     assert np.all(np.abs(log32(x32[finite]) - exact) <= np.spacing(np.abs(exact).astype(np.float32)))

@@ -71,7 +71,6 @@ import numpy as np
 
 from driftlab.learners.bocpd import BOCPD, TINY
 from driftlab.learners.expf import exp32
-from driftlab.learners.log64 import log64
 from driftlab.learners.logf import log1p32, log32
 from driftlab.learners.stateful import Layout
 from driftlab.validate import check_number
@@ -120,9 +119,8 @@ def _run_sum(x: np.ndarray) -> np.ndarray:
 
 
 def _log_product(b: np.ndarray) -> np.ndarray:
-    """``log(β_x β_y)`` in double precision of float32 ``β`` ``(runs, 2) + batch``."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return log64(b[:, 0].astype(np.float64) * b[:, 1])
+    """``log β_x + log β_y`` (single precision, as double) of float32 ``β`` ``(runs, 2) + batch``."""
+    return (log32(b[:, 0]) + log32(b[:, 1])).astype(np.float64)
 
 
 class StudentBOCPD(BOCPD):

@@ -39,36 +39,11 @@ import driftlab.learners.logf as logf
 from driftlab import simd
 from driftlab.kernel import JIT_OPTIONS
 from driftlab.learners.bocpd_kernel import estimate, exp32v, find_runs, grow_run, prepare, spare, store_correction
-from driftlab.learners.log64 import BIAS, C1, C2, EXPONENT_SHIFT, HALF_EXPONENT, KEEP, SQRT_HALF, P, Q
 
-_P0, _P1, _P2, _P3, _P4, _P5 = P
-_Q0, _Q1, _Q2, _Q3, _Q4 = Q
-_EXPONENT_MASK = np.int64(0x7FF)
-_TWO_52, _TWO_52_BITS = 2.0**52, np.int64(0x4330000000000000)
-_BIAS, _BIAS_LOW = float(BIAS), float(BIAS + 1)
 _L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7, _L8 = logf.P
 _F32 = np.float32
 _ONE, _HALF, _QUARTER, _ZERO = _F32(1.0), _F32(0.5), _F32(0.25), _F32(0.0)
 _F_SHIFT, _F_FIELD = np.int32(logf.EXPONENT_SHIFT), np.int32(logf.EXPONENT_FIELD)
-
-
-@numba.njit(inline="always", **JIT_OPTIONS)
-def log64v(x):  # pragma: no cover - compiled
-    """:func:`driftlab.learners.log64.log64` of each lane of a :data:`driftlab.simd.f64v`: the same operations."""
-    bits = simd.bits(x)
-    k = simd.from_bits(((bits >> EXPONENT_SHIFT) & _EXPONENT_MASK) | _TWO_52_BITS) - _TWO_52
-    f = simd.from_bits((bits & KEEP) | HALF_EXPONENT)
-    low = f < SQRT_HALF
-    kf = k - simd.where(low, _BIAS_LOW, _BIAS)
-    g = simd.where(low, f + f, f) - 1.0
-    z = g * g
-    z2 = z * z
-    p = (_P0 * g + _P1) * z2 + ((_P2 * g + _P3) * z + (_P4 * g + _P5))
-    q = (g + _Q0) * z2 + ((_Q1 * g + _Q2) * z + (_Q3 * g + _Q4))
-    y = g * (z * p / q)
-    y = y + kf * C2
-    y = y - z * 0.5
-    return (g + y) + kf * C1
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -235,7 +210,7 @@ def _groups(stop, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far, error_max,
         # 3. the probabilities normalised, the estimate (the runs grown by the sample), the pruning;
         #    every run grown — κ, m, β, log(β_x β_y) — or a new run in the least probable's place
         est0, est1 = estimate(work, _at(_U, 0, slots), _at(_G, 0, slots), slots, total, m, e0, e1, i)
-        log_prior = log64v(simd.to_f64(prior0) * simd.to_f64(prior1))
+        log_prior = simd.to_f64(log32v(prior0) + log32v(prior1))
         low, high, merged = find_runs(work, _at(_U, 0, slots), slots, keep)
         for k in range(slots):
             grow_run(w, n, m, work, _at(_U, k, slots), _at(_G, k, slots), k, i, low, high, merged, hazard, keep,
