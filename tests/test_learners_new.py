@@ -605,3 +605,28 @@ def test_kalman_ar1_shrinks_only_the_correction_the_evidence_does_not_support(co
         size = np.sqrt(np.mean(shrunk[200:] ** 2, axis=(0, 1)) / np.mean(plain[200:] ** 2, axis=(0, 1)))
         assert ((low < size) & (size <= high)).all(), (bias, size)
         assert (np.abs(shrunk) <= np.abs(plain)).all()  # toward 0, never past it
+
+
+@pytest.mark.parametrize("name", ["bocpd", "bocpd-t"])
+def test_a_copied_or_pickled_bocpd_goes_on_as_the_original(name, small_batches_fused):
+    """The fused steps keep flat views of the learner's state between steps; a copy's (deep copy,
+    pickle: a Dask worker's) are copies of the views, which it must not write to instead of its state."""
+    import copy
+    import pickle
+
+    from driftlab.kernel import use_kernel
+
+    errors = np.random.default_rng(23).normal(1.0, 1.0, (60, 40, 2))
+    with use_kernel("numba"):
+        original = make_learner(name).reset(40)
+        for e in errors[:30]:
+            original.update(e)
+        copies = [copy.deepcopy(original), pickle.loads(pickle.dumps(original))]
+        for e in errors[30:]:
+            expected = original.update(e)
+            for learner in copies:
+                np.testing.assert_array_equal(learner.update(e), expected)
+        for learner in copies:  # its state, too (what a masked step, a save, a reference step reads)
+            for key, values in original._extra_state().items():
+                np.testing.assert_array_equal(learner._extra_state()[key], values)
+    assert np.abs(expected).max() > 0.5

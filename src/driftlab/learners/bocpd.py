@@ -86,6 +86,7 @@ class BOCPD(ArrayLearner):
         self.noise_sd = None if noise_sd is None else check_number("noise_sd", noise_sd, low=0.0, low_open=True)
         self.memory = check_int("memory", memory, 2)
         self._kappa = 1.0 / self.prior_sd**2
+        self._kernel_cache: tuple | None = None  # _kernel_state's
 
     def params(self) -> dict[str, Any]:
         return {"hazard": self.hazard, "slots": self.slots, "prior_sd": self.prior_sd,
@@ -184,15 +185,29 @@ class BOCPD(ArrayLearner):
         import driftlab.learners.bocpd_kernel as bocpd_kernel
 
         streams = count.size
-        flat, per_run = (2, streams), (self.slots, streams)
+        flat, noise = self._kernel_state(state, streams)
         work = self._work
-        self._contiguous(state)
-        last, dvar, noise_var = self._noise_args(state, flat)
-        return bocpd_kernel.step(errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory,
-                                 noise_var, state["w"].reshape(per_run), state["n"].reshape(per_run),
-                                 state["m"].reshape((self.slots, 2, streams)), self.hazard, self._kappa, TINY,
-                                 correction.reshape(streams, 2), work("e", flat), work("r", flat),
+        return bocpd_kernel.step(errors.reshape(streams, 2), count.reshape(streams), *noise, flat["w"], flat["n"],
+                                 flat["m"], self.hazard, self._kappa, TINY, correction.reshape(streams, 2),
+                                 work("e", (2, streams)), work("r", (2, streams)),
                                  work("group", (bocpd_kernel.work_size(self.slots),)))
+
+    def _kernel_state(self, state: dict[str, np.ndarray], streams: int) -> tuple[dict[str, np.ndarray], tuple]:
+        """The fused steps' view of the state: each array contiguous and flat (``prefix + (streams,)``),
+        and the noise arguments ``(last, dvar, memory, noise_var)`` (:meth:`_noise_args`).  Kept for the
+        learner's own state while its arrays stay (a reset makes new ones; a copied learner's views are
+        copies, not views): a step's Python costs less."""
+        cached = self._kernel_cache
+        if state is self._state and cached is not None and cached[0] == streams \
+                and all(view.base is state[name] for name, view in cached[1].items()):  # not a copied learner's
+            return cached[1], cached[2]
+        self._contiguous(state)
+        flat = {name: state[name].reshape(prefix + (streams,)) for name, (prefix, _) in self._layout().items()}
+        last, dvar, noise_var = self._noise_args(flat, (2, streams))
+        noise = (last, dvar, self.memory, noise_var)
+        if state is self._state:
+            self._kernel_cache = (streams, flat, noise)
+        return flat, noise
 
     @staticmethod
     def _contiguous(state: dict[str, np.ndarray]) -> None:
@@ -202,11 +217,12 @@ class BOCPD(ArrayLearner):
             if not values.flags.c_contiguous:
                 state[name] = np.ascontiguousarray(values)
 
-    def _noise_args(self, state: dict[str, np.ndarray], flat: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:
-        """The fused steps' noise arguments ``(last, dvar, noise_var)``: the online estimate's state,
-        flat, and −1; or, with ``noise_sd``, a work array in their place (unused) and ``noise_sd²``."""
+    def _noise_args(self, flat_state: dict[str, np.ndarray],
+                    flat: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:
+        """The fused steps' noise arguments ``(last, dvar, noise_var)``: the online estimate's state
+        (flat) and −1; or, with ``noise_sd``, a work array in their place (unused) and ``noise_sd²``."""
         if self.noise_sd is None:
-            return state["last"].reshape(flat), state["dvar"].reshape(flat), -1.0
+            return flat_state["last"], flat_state["dvar"], -1.0
         unused = self._work("r", flat)
         return unused, unused, self.noise_sd**2
 

@@ -82,6 +82,7 @@ TABLE_MAX = 2**20
 #: Errors are taken within ±this (in the errors' unit) — single precision holds the squares of a
 #: segment's errors summed over 10⁸ samples below its largest number.
 ERROR_MAX = 1e12
+_TINY32 = _F32(TINY)
 
 
 def a_table(length: int, kappa: float, alpha0: float) -> np.ndarray:
@@ -147,6 +148,7 @@ class StudentBOCPD(BOCPD):
         self.prior_dof = check_number("prior_dof", prior_dof, low=0.0, low_open=True)
         self._alpha = 0.5 * self.prior_dof
         self._run_table: np.ndarray | None = None  # a_table's, grown as the runs grow
+        self._kappa32, self._alpha32 = _F32(self._kappa), _F32(self._alpha)
 
     def params(self) -> dict[str, Any]:
         return {"hazard": self.hazard, "slots": self.slots, "prior_sd": self.prior_sd, "prior_dof": self.prior_dof,
@@ -237,15 +239,12 @@ class StudentBOCPD(BOCPD):
         import driftlab.learners.bocpd_t_kernel as bocpd_t_kernel
 
         streams = count.size
-        flat, per_run, per_axis = (2, streams), (self.slots, streams), (self.slots, 2, streams)
+        flat, noise = self._kernel_state(state, streams)
         work = self._work
-        self._contiguous(state)
         longest = int(count.max(initial=0)) + 1  # a run's samples are at most its stream's
         table = self._a_table(min(longest, TABLE_MAX))
-        last, dvar, noise_var = self._noise_args(state, flat)
         return bocpd_t_kernel.step(
-            errors.reshape(streams, 2), count.reshape(streams), last, dvar, self.memory, noise_var,
-            state["w"].reshape(per_run), state["n"].reshape(per_run), state["m"].reshape(per_axis),
-            state["b"].reshape(per_axis), state["logb"].reshape(per_run), self.hazard, _F32(self._kappa),
-            _F32(self._alpha), _F32(TINY), longest > table.size, ERROR_MAX, correction.reshape(streams, 2), table,
-            work("e", flat), work("r", flat), work("group", (bocpd_t_kernel.work_size(self.slots),), np.float32))
+            errors.reshape(streams, 2), count.reshape(streams), *noise, flat["w"], flat["n"], flat["m"], flat["b"],
+            flat["logb"], self.hazard, self._kappa32, self._alpha32, _TINY32, longest > table.size, ERROR_MAX,
+            correction.reshape(streams, 2), table, work("e", (2, streams)), work("r", (2, streams)),
+            work("group", (bocpd_t_kernel.work_size(self.slots),), np.float32))
