@@ -363,11 +363,11 @@ def test_the_fused_kernels_give_the_numpy_references_results(make, small_batches
 
 
 @pytest.mark.parametrize("make", [BOCPD, lambda: StudentBOCPD(hazard=1e-35)], ids=["bocpd", "bocpd-t-log-space"])
-def test_the_fused_bocpd_steps_take_the_streams_eight_at_a_time(make, small_batches_fused):
-    """BOCPD's and bocpd-t's fused steps take the streams eight at a time (``simd.LANES``), the last
-    ``N mod 8`` on padded copies; 43 streams — five groups of eight and three, masked steps of other
-    sizes — give the same corrections as the references', also for streams weighed in log space in
-    the first group and in the last."""
+def test_the_fused_bocpd_steps_take_the_streams_in_groups(make, small_batches_fused):
+    """BOCPD's and bocpd-t's fused steps take the streams sixteen at a time (``simd.LANES``), the last
+    ``N mod 16`` on padded copies; 43 streams — two groups of sixteen and eleven, masked steps of
+    other sizes — give the same corrections as the references', also for streams weighed in log
+    space in the first group and in the last."""
     from driftlab import simd
 
     assert 43 % simd.LANES
@@ -450,7 +450,7 @@ def test_the_fused_noise_estimate_is_the_reference_bit_for_bit(small_batches_fus
     from driftlab.kernel import use_kernel
     from driftlab.learners.noise_scale import update_noise_scale
 
-    streams = 19  # two groups of eight (the fused loop's vectors) and three one by one
+    streams = 19  # a group of sixteen (the fused loop's vectors) and three one by one
     errors = np.random.default_rng(13).standard_t(3, size=(300, 2, streams)) * 2.0
     got = {}
     for kernel in ("numpy", "numba"):

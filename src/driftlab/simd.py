@@ -1,19 +1,19 @@
-"""Vectors of :data:`LANES` (eight) numbers for compiled kernels: explicit SIMD code in numba.
+"""Vectors of :data:`LANES` (sixteen) numbers for compiled kernels: explicit SIMD code in numba.
 
 numba compiles a loop to vector instructions only where LLVM's loop vectoriser can prove the
 loop's arrays apart and fit its values into the registers; a loop that does much to many
 arrays — a learner's whole step — stays scalar (``docs/decisions.md``, decisions 34 and 35).
-Here a kernel works on eight streams at once by hand: :data:`f64v`, :data:`f32v`, :data:`i64v`,
-:data:`i32v` and :data:`maskv` are numba types whose values are LLVM vectors (``<8 x double>``
-…: two AVX2 registers of doubles, one of floats), with the arithmetic operators (``+ − * /``,
+Here a kernel works on sixteen streams at once by hand: :data:`f64v`, :data:`f32v`, :data:`i64v`,
+:data:`i32v` and :data:`maskv` are numba types whose values are LLVM vectors (``<16 x double>``
+…: four AVX2 registers of doubles, two of floats), with the arithmetic operators (``+ − * /``,
 unary ``−``, comparisons; ``& | << >>`` on integers) element-wise, as each lane's scalar
 operation would be — IEEE arithmetic, no contraction into fused multiply–adds — so that a vector
 kernel agrees to the bit with the scalar code it restates.  An operand may be a number (it is
 converted to the vector's element type and broadcast).  Functions:
 
 - :func:`load` / :func:`store`: ``LANES`` consecutive elements of a contiguous array along its
-  last axis, ``a[k, i:i + 8]`` as ``load(a, (k, i))``, without making a view of the array (which
-  counts a reference, atomically); the caller keeps ``i + 8`` within the axis;
+  last axis, ``a[k, i:i + 16]`` as ``load(a, (k, i))``, without making a view of the array (which
+  counts a reference, atomically); the caller keeps ``i + 16`` within the axis;
 - :func:`splat`: a number in every lane (its numba type decides the vector's);
 - :func:`where`: ``a`` where the mask is set, else ``b``; :func:`maximum`: the larger (as
   ``max(a, b)`` of two numbers, NaN-free);
@@ -23,9 +23,9 @@ converted to the vector's element type and broadcast).  Functions:
 - :func:`lane`, :func:`any_lane`, :func:`all_lanes`, :func:`gather` (``table[index]`` per lane,
   one load each).
 
-Eight lanes rather than four (one register of doubles), because a kernel's long chains of
-dependent operations (a logarithm's) leave the processor idle between them: with two registers a
-value, two chains run side by side.
+Sixteen lanes, because a kernel's long chains of dependent operations (a logarithm's) leave the
+processor idle between them: with two registers a value (single precision) or more, independent
+chains run side by side (``docs/decisions.md``, decisions 35 and 36).
 """
 
 from __future__ import annotations

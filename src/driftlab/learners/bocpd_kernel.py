@@ -4,7 +4,7 @@ The NumPy reference (:meth:`BOCPD._step <driftlab.learners.bocpd.BOCPD._step>`) 
 definition; at 10,000 streams its dozens of passes over ``(slots, 2, N)`` arrays cost more than
 the arithmetic.  Here the whole step is one call, :func:`step`: the errors axis-first and the
 noise estimate (:func:`prepare`: :func:`driftlab.learners.noise_scale_kernel.update`), then one
-loop, :func:`_groups`, that takes the streams :data:`driftlab.simd.LANES` (eight) at a time in
+loop, :func:`_groups`, that takes the streams :data:`driftlab.simd.LANES` (sixteen) at a time in
 explicit vectors (:mod:`driftlab.simd`) through the whole step:
 
 1. per run: ``1/(n + 1)``, ``1/f = n/(n + 1)`` and the exponent ``−(z_x + z_y)/(2f)``; its
@@ -19,8 +19,8 @@ explicit vectors (:mod:`driftlab.simd`) through the whole step:
    by the sample, or the new one in its place; the correction.  Choices are selects, not
    branches (the comparisons are unpredictable).
 
-The last ``N mod 8`` streams run on copies padded with the last stream (:func:`spare`).  Why by
-hand, and eight lanes: :mod:`driftlab.learners.bocpd_t_kernel`'s docstring and
+The last ``N mod 16`` streams run on copies padded with the last stream (:func:`spare`).  Why by
+hand, and sixteen lanes: :mod:`driftlab.learners.bocpd_t_kernel`'s docstring and
 ``docs/decisions.md``, decision 35 (the earlier form, some ten loops along the streams in blocks
 of 256, took 258 µs at 10,000 streams).
 
@@ -115,10 +115,10 @@ def spare(x, start):  # pragma: no cover - compiled
 
 @numba.njit(**JIT_OPTIONS)
 def _groups(stop, w, n, m, hazard, kappa, tiny, correction, e, r, work):  # pragma: no cover - compiled
-    """The step of the streams up to ``stop`` (a multiple of ``LANES``), eight at a time, lane by lane
+    """The step of the streams up to ``stop`` (a multiple of ``LANES``), sixteen at a time, lane by lane
     the operations of the NumPy reference (:mod:`driftlab.simd`).  (The group's body is written in the
     loop, and the functions inlined into it are straight-line code: around a branch numba would
-    count a reference to each of a function's arrays, atomically, at every eight streams.)"""
+    count a reference to each of a function's arrays, atomically, at every sixteen streams.)"""
     slots = w.shape[0]
     lanes = simd.LANES
     inv_r_at, totals = _at(WORK_ROWS, 0, slots), _at(WORK_ROWS, 2, slots)

@@ -18,13 +18,16 @@ predictive is the product of its two axes'.  Written by the posteriors before an
 sample (the t density is the ratio of the two evidences), the log predictive of a run with
 ``n`` samples is, up to a constant common to every run,
 
-    log p = A(n) + α log(β_x β_y) − (α + ½) log(β'_x β'_y),
-    A(n)  = 2 [log Γ(α + ½) − log Γ(α)] + log(κ/(κ + 1)),     α = α₀ + n/2,  κ = κ₀ + n,
+    log p = A(n) + α log(β_x β_y) − (α + ½) log(β'_x β'_y)
+          = A(n) − ½ log(β_x β_y) − (α + ½) log1p(u_x + u_y + u_x u_y),   u = (β' − β)/β,
+    A(n)  = 2 [log Γ(α + ½) − log Γ(α)] + log(κ/(κ + 1)),     α = α₀ + n/2,  κ = κ₀ + n.
 
-so a step takes two logarithms per run: of ``β'_x β'_y`` (kept, the next step's
-``log(β_x β_y)``), and one for ``A``, which each run keeps and carries by the exact recurrence
-``A(n + 1) = log(α² κ/(κ + 2)) − A(n)`` (from ``Γ(x + 1) = x Γ(x)``; a new run starts at ``A(0)``,
-from ``math.lgamma``).
+The second form is the one computed: the first subtracts two large, nearly equal products (α
+grows with the run), the second takes the growth of ``log(β_x β_y)`` directly, well conditioned
+for a long run's small ``u`` — one logarithm per run and step; ``log(β_x β_y)`` is kept, grown by
+it.  ``A(n)`` depends on the run's length alone: it is looked up in a table (:func:`a_table`, from
+``log Γ`` in double precision), past :data:`TABLE_MAX` samples taken from its asymptotic series
+(:func:`a_far`).
 
 The rest is :class:`~driftlab.learners.bocpd.BOCPD`'s: the run lengths weighed by their
 predictives, grown, the correction the posterior mean of the segment's mean averaged over
@@ -43,16 +46,21 @@ closed loop (``bocpd`` 3.02, AIA 3.74) and 2.11 cm in the open loop; more slots 
 (2.68 at 6, 2.67 untruncated), a narrower prior hurts (``κ₀`` = 1/25: 2.82); on the other
 scenarios it is about as good as ``bocpd`` (``docs/decisions.md``, decision 31).
 
-**Precision and speed.**  The weights' exponential is BOCPD's single-precision one
-(:func:`~driftlab.learners.expf.exp32`), of the log predictives less their maximum over the
-stream's runs; the logarithms are Cephes' double-precision ``log`` written out
-(:func:`~driftlab.learners.log64.log64`) so that the fused step
-(:mod:`driftlab.learners.bocpd_t_kernel`, eight streams at a time in explicit vectors) computes
-them operation for operation; the two steps are tested equal.  The fused step looks a run's next
-``A`` up by its length in a table of the reference's values (computed once, as long as the
-longest stream up to 32,768 samples; longer runs take the recurrence), which saves a logarithm
-per run and step.  A stream whose weights under-flow is weighed in
-log space, as in ``bocpd``.
+**Precision and speed.**  The runs' state (weights, ``κ``, ``m``, ``β``) is single precision
+(float32), and so is the step's arithmetic; ``log(β_x β_y)``, a sum over the run's samples, is
+kept in double.  The logarithms are Cephes' ``logf`` and a ``log1p`` from it
+(:mod:`driftlab.learners.logf`), the weights' exponential BOCPD's ``expf``
+(:func:`~driftlab.learners.expf.exp32`), each written out so that the fused step
+(:mod:`driftlab.learners.bocpd_t_kernel`, sixteen streams at a time in explicit vectors) computes
+them operation for operation: the two steps are tested equal to the bit.  Against the same
+learner in double precision the corrections differ by at most 9e-6 (in the errors' unit: 600
+steps of 400 streams with a change of mean and noise), the learner benchmark's RMSEs not in their
+second decimal; the single precision halves the step's vector operations and memory, which
+brings its update at 10,000 robots within 10× of IAM's (``docs/decisions.md``, decision 36).
+Errors are taken within ±:data:`ERROR_MAX` (their squares, summed over a run, must stay below
+float32's largest number); a run longer than 2^24 samples (a week at 30 samples/s) stops
+lengthening (``κ`` + 1 rounds to ``κ``), its weights unharmed.  A stream whose weights
+under-flow is weighed in log space, as in ``bocpd``.
 
 >>> learner = StudentBOCPD()
 >>> for k, e in enumerate([0.1, -0.2, 0.1, 0.0, 0.2, -0.1, 6.0, 6.2, 5.8, 6.1]):

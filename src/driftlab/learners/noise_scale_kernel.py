@@ -30,8 +30,8 @@ def steady_update(v, d, weight):  # pragma: no cover - compiled
 @numba.njit(**JIT_OPTIONS)
 def update(errors, count, last, dvar, memory, out):  # pragma: no cover - compiled
     """In place, for flat arrays: ``errors``, ``last``, ``dvar``, ``out`` ``(2, N)``; ``count`` ``(N,)``.
-    Eight streams at a time in explicit vectors (:mod:`driftlab.simd`: the loop's branches and its
-    integer count kept the compiler's loop scalar, 1.3 ns a value), the last ``N mod 8`` one by one;
+    Sixteen streams at a time in explicit vectors (:mod:`driftlab.simd`: the loop's branches and its
+    integer count kept the compiler's loop scalar, 1.3 ns a value), the last ``N mod 16`` one by one;
     the same operations either way."""
     streams = count.shape[0]
     whole = streams - streams % simd.LANES
