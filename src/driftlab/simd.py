@@ -304,30 +304,23 @@ def lane(typingctx, x, j):
     return x.dtype(x, types.intp), codegen
 
 
-@intrinsic
-def any_lane(typingctx, mask):
-    """Whether any lane of ``mask`` is set."""
-    if mask != maskv:
-        raise numba.core.errors.TypingError(f"any_lane of {mask}")
+def _mask_test(name: str, comparison: str, packed_value: int, doc: str):
+    """An intrinsic: a mask's lanes as the bits of one integer, compared with ``packed_value``."""
+    def make(typingctx, mask):
+        if mask != maskv:
+            raise numba.core.errors.TypingError(f"{name} of {mask}")
 
-    def codegen(context, builder, sig, args):
-        packed = builder.bitcast(args[0], ir.IntType(LANES))
-        return builder.icmp_unsigned("!=", packed, ir.Constant(ir.IntType(LANES), 0))
+        def codegen(context, builder, sig, args):
+            packed = builder.bitcast(args[0], ir.IntType(LANES))
+            return builder.icmp_unsigned(comparison, packed, ir.Constant(ir.IntType(LANES), packed_value))
 
-    return types.boolean(mask), codegen
+        return types.boolean(mask), codegen
+    make.__doc__ = doc
+    return intrinsic(make)
 
 
-@intrinsic
-def all_lanes(typingctx, mask):
-    """Whether every lane of ``mask`` is set."""
-    if mask != maskv:
-        raise numba.core.errors.TypingError(f"all_lanes of {mask}")
-
-    def codegen(context, builder, sig, args):
-        packed = builder.bitcast(args[0], ir.IntType(LANES))
-        return builder.icmp_unsigned("==", packed, ir.Constant(ir.IntType(LANES), 2**LANES - 1))
-
-    return types.boolean(mask), codegen
+any_lane = _mask_test("any_lane", "!=", 0, "Whether any lane of ``mask`` is set.")
+all_lanes = _mask_test("all_lanes", "==", 2**LANES - 1, "Whether every lane of ``mask`` is set.")
 
 
 @intrinsic
