@@ -193,7 +193,8 @@ class BOCPD(ArrayLearner):
                                  work("group", (bocpd_kernel.work_size(self.slots),)))
 
     def _kernel_state(self, state: dict[str, np.ndarray], streams: int) -> tuple[dict[str, np.ndarray], tuple]:
-        """The fused steps' view of the state: each array contiguous and flat (``prefix + (streams,)``),
+        """The fused steps' view of the state: each array flat (``prefix + (streams,)``; contiguous, as
+        :meth:`~driftlab.learners.stateful.ArrayLearner._update` makes a masked step's copies),
         and the noise arguments ``(last, dvar, memory, noise_var)`` (:meth:`_noise_args`).  Kept for the
         learner's own state while its arrays stay (a reset makes new ones; a copied learner's views are
         copies, not views): a step's Python costs less."""
@@ -201,21 +202,12 @@ class BOCPD(ArrayLearner):
         if state is self._state and cached is not None and cached[0] == streams \
                 and all(view.base is state[name] for name, view in cached[1].items()):  # not a copied learner's
             return cached[1], cached[2]
-        self._contiguous(state)
         flat = {name: state[name].reshape(prefix + (streams,)) for name, (prefix, _) in self._layout().items()}
         last, dvar, noise_var = self._noise_args(flat, (2, streams))
         noise = (last, dvar, self.memory, noise_var)
         if state is self._state:
             self._kernel_cache = (streams, flat, noise)
         return flat, noise
-
-    @staticmethod
-    def _contiguous(state: dict[str, np.ndarray]) -> None:
-        """A masked step's state (copies, written back from ``state``) made contiguous, as the fused
-        steps' vector loads need."""
-        for name, values in state.items():
-            if not values.flags.c_contiguous:
-                state[name] = np.ascontiguousarray(values)
 
     def _noise_args(self, flat_state: dict[str, np.ndarray],
                     flat: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:

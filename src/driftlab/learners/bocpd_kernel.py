@@ -63,7 +63,8 @@ def _at(row, k, slots):  # pragma: no cover - compiled
 
 @numba.njit(inline="always", **JIT_OPTIONS)
 def exp32v(x):  # pragma: no cover - compiled
-    """:func:`exp32` of each lane of a :data:`driftlab.simd.f32v`: the same float32 operations."""
+    """:func:`driftlab.learners.expf.exp32` of each lane of a :data:`driftlab.simd.f32v`: the same float32
+    operations."""
     x = simd.where(x > LOW, x, LOW)
     k = simd.floor(LOG2E * x + _HALF)
     r = x - k * C1

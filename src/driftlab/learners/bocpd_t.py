@@ -174,13 +174,13 @@ class StudentBOCPD(BOCPD):
     def _a(self, n: np.ndarray) -> np.ndarray:
         """``A(n)`` of runs with ``κ = n`` (float32): looked up in :func:`a_table`'s values, past
         :data:`TABLE_MAX` samples by :func:`a_far`."""
-        j = (n - _F32(self._kappa)).astype(np.int64)
+        j = (n - self._kappa32).astype(np.int64)
         longest = int(j.max(initial=0)) + 1
         table = self._a_table(min(longest, TABLE_MAX))
         near = table[np.minimum(j, table.size - 1)]
         if longest <= TABLE_MAX:
             return near
-        return np.where(j < TABLE_MAX, near, a_far(n, _F32(self._kappa), _F32(self._alpha)))
+        return np.where(j < TABLE_MAX, near, a_far(n, self._kappa32, self._alpha32))
 
     def _a_table(self, longest: int) -> np.ndarray:
         """:func:`a_table` of at least ``longest`` runs (kept, grown by doubling)."""
@@ -196,9 +196,9 @@ class StudentBOCPD(BOCPD):
         if begun is None:
             return
         e, r, low = begun
-        f32 = np.float32
+        f32 = _F32
         e = np.clip(e, -ERROR_MAX, ERROR_MAX).astype(f32)
-        kappa, alpha0 = f32(self._kappa), f32(self._alpha)
+        kappa, alpha0 = self._kappa32, self._alpha32
         prior = r.astype(f32) * alpha0  # β₀ of a new run, per axis
         w, n, m, b, logb = state["w"], state["n"], state["m"], state["b"], state["logb"]
         if low in (0, 1):  # at a stream's first difference every run's β gets its prior

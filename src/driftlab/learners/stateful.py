@@ -74,7 +74,8 @@ class ArrayLearner(Learner):
             self._step(errors, self._count, self._correction, self._state)
             return
         index = {name: (slice(None),) * len(prefix) + (mask,) for name, (prefix, _) in self._layout().items()}
-        state = {name: self._state[name][index[name]] for name in self._state}  # copies of the selected streams
+        # copies of the selected streams, contiguous (as the fused steps' vector loads need them)
+        state = {name: np.ascontiguousarray(self._state[name][index[name]]) for name in self._state}
         correction = self._correction[mask]
         self._step(errors[mask], self._count[mask], correction, state)
         self._correction[mask] = correction
