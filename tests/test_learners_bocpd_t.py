@@ -147,6 +147,21 @@ def test_runs_past_the_table_take_the_asymptotic_a_in_both_steps(monkeypatch, sm
         assert abs(float(far[0]) - float(table[j])) < (2e-5 if j == 16 else 4 * np.spacing(np.float32(table[j])))
 
 
+def test_the_fused_step_grows_the_table_of_a_as_the_runs_grow(small_batches_fused):
+    """The table of ``A`` starts at 256 runs; the fused step asks for more when a stream's count
+    passes it (nothing done until it is grown): after 300 steps it holds 512, and the corrections
+    are the reference's all along."""
+    errors = np.random.default_rng(8).normal([1.0, -2.0], 1.0, (300, 20, 2))
+    out, tables = {}, {}
+    for kernel in ("numpy", "numba"):
+        with use_kernel(kernel):
+            learner = make_learner("bocpd-t").reset(20)
+            out[kernel] = np.array([learner.update(e) for e in errors])
+            tables[kernel] = learner._run_table.size
+    np.testing.assert_array_equal(out["numba"].view(np.int64), out["numpy"].view(np.int64))
+    assert tables == {"numpy": 512, "numba": 512}
+
+
 def test_the_logarithms_are_within_an_ulp_and_the_fused_ones_the_references_bit_for_bit():
     """Cephes' single-precision ``logf`` and the ``log1p`` from it: within an ulp or two of NumPy's,
     and the fused step's vector forms the same operations, to the bit."""

@@ -111,3 +111,27 @@ def test_loads_index_every_axis_and_reject_what_they_cannot_load():
 
     with pytest.raises(numba.core.errors.TypingError, match="contiguous"):
         load_strided(np.zeros(4 * LANES)[::2])
+
+
+@numba.njit
+def _pairs(points, out):
+    for i in range(0, points.shape[0], LANES):
+        x, y = simd.load_pairs(points, i)
+        simd.store_pairs(out, i, y * 2.0, x)
+
+
+def test_pairs_are_an_n_by_2_arrays_columns_and_go_back_in_place():
+    for dtype in (np.float64, np.float32):
+        points = np.random.default_rng(6).normal(0.0, 1.0, (3 * LANES, 2)).astype(dtype)
+        out = np.full((4 * LANES, 2), -7.0, dtype)  # a last block the loop does not reach stays as it was
+        _pairs(points, out)
+        np.testing.assert_array_equal(out[: 3 * LANES, 0], points[:, 1] * dtype(2.0))
+        np.testing.assert_array_equal(out[: 3 * LANES, 1], points[:, 0])
+        assert (out[3 * LANES:] == -7.0).all()
+
+    @numba.njit
+    def pairs_of_a_vector(x):
+        return simd.lane(simd.load_pairs(x, 0)[0], 0)
+
+    with pytest.raises(numba.core.errors.TypingError, match=r"\(N, 2\)"):
+        pairs_of_a_vector(np.zeros(4 * LANES))

@@ -14,6 +14,8 @@ converted to the vector's element type and broadcast).  Functions:
 - :func:`load` / :func:`store`: ``LANES`` consecutive elements of a contiguous array along its
   last axis, ``a[k, i:i + 16]`` as ``load(a, (k, i))``, without making a view of the array (which
   counts a reference, atomically); the caller keeps ``i + 16`` within the axis;
+- :func:`load_pairs` / :func:`store_pairs`: rows ``i`` to ``i + 16`` of an ``(N, 2)`` array (a
+  point per row, as the learners take errors) as two vectors, its columns, and back;
 - :func:`splat`: a number in every lane (its numba type decides the vector's);
 - :func:`where`: ``a`` where the mask is set, else ``b``; :func:`maximum`: the larger (as
   ``max(a, b)`` of two numbers, NaN-free);
@@ -208,6 +210,62 @@ def store(typingctx, arr, index, value):
     return types.none(arr, index, value), codegen
 
 
+def _pairs_pointer(context, builder, arrty, arr, row, vec: Vec):
+    """The address of ``arr[row, 0]`` (a C-contiguous 2-D array of two columns) as a pointer to
+    ``2 × LANES`` of its elements."""
+    array = context.make_array(arrty)(context, builder, arr)
+    element = builder.gep(array.data, [builder.mul(context.cast(builder, row[1], row[0], types.intp),
+                                                   ir.Constant(ir.IntType(64), 2))])
+    pair = ir.VectorType(context.get_value_type(vec.dtype), 2 * LANES)
+    return builder.bitcast(element, ir.PointerType(pair))
+
+
+def _check_pairs(arrty, row) -> Vec:
+    """The vector type of a ``load_pairs``/``store_pairs`` array (2-D, contiguous, a vector's element type)."""
+    if not (isinstance(arrty, types.Array) and arrty.ndim == 2 and arrty.layout == "C"
+            and arrty.dtype in _BY_DTYPE and arrty.dtype != types.boolean and isinstance(row, types.Integer)):
+        raise numba.core.errors.TypingError(f"simd pairs need a contiguous (N, 2) array and a row, not {arrty}[{row}]")
+    return _BY_DTYPE[arrty.dtype]
+
+
+_EVEN, _ODD = list(range(0, 2 * LANES, 2)), list(range(1, 2 * LANES, 2))
+_INTERLEAVED = [j // 2 + (j % 2) * LANES for j in range(2 * LANES)]
+
+
+@intrinsic
+def load_pairs(typingctx, arr, row):
+    """``(arr[row:row + LANES, 0], arr[row:row + LANES, 1])`` of an ``(N, 2)`` array as two vectors (one
+    load of the ``2 × LANES`` consecutive elements, split into its even and odd ones); the caller keeps
+    ``row + LANES ≤ N`` and the second axis 2."""
+    vec = _check_pairs(arr, row)
+
+    def codegen(context, builder, sig, args):
+        both = builder.load(_pairs_pointer(context, builder, sig.args[0], args[0], (sig.args[1], args[1]), vec),
+                            align=1)
+        columns = [builder.shuffle_vector(both, both, ir.Constant(ir.VectorType(ir.IntType(32), LANES), picks))
+                   for picks in (_EVEN, _ODD)]
+        return context.make_tuple(builder, sig.return_type, columns)
+
+    return types.UniTuple(vec, 2)(arr, row), codegen
+
+
+@intrinsic
+def store_pairs(typingctx, arr, row, x, y):
+    """``arr[row:row + LANES, 0] = x``, ``arr[row:row + LANES, 1] = y`` (:func:`load_pairs`' inverse)."""
+    vec = _check_pairs(arr, row)
+    if x != vec or y != vec:
+        raise numba.core.errors.TypingError(f"cannot store {x}, {y} into {arr}")
+
+    def codegen(context, builder, sig, args):
+        both = builder.shuffle_vector(args[2], args[3],
+                                      ir.Constant(ir.VectorType(ir.IntType(32), 2 * LANES), _INTERLEAVED))
+        builder.store(both, _pairs_pointer(context, builder, sig.args[0], args[0], (sig.args[1], args[1]), vec),
+                      align=1)
+        return context.get_dummy_value()
+
+    return types.none(arr, row, x, y), codegen
+
+
 @intrinsic
 def splat(typingctx, x):
     """``x`` in every lane (a float64 → :data:`f64v`, a float32 → :data:`f32v`, …)."""
@@ -358,5 +416,5 @@ def zeros_like(typingctx, x):
 
 
 __all__ = ["LANES", "Vec", "all_lanes", "any_lane", "bits", "f32v", "f64v", "floor", "from_bits", "gather", "i32v",
-           "i64v", "lane", "load", "maskv", "maximum", "splat", "store", "to_f32", "to_f64", "to_i32", "where",
-           "zeros_like"]
+           "i64v", "lane", "load", "load_pairs", "maskv", "maximum", "splat", "store", "store_pairs", "to_f32",
+           "to_f64", "to_i32", "where", "zeros_like"]

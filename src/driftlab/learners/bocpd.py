@@ -189,8 +189,7 @@ class BOCPD(ArrayLearner):
         work = self._work
         return bocpd_kernel.step(errors.reshape(streams, 2), count.reshape(streams), *noise, flat["w"], flat["n"],
                                  flat["m"], self.hazard, self._kappa, TINY, correction.reshape(streams, 2),
-                                 work("e", (2, streams)), work("r", (2, streams)),
-                                 work("group", (bocpd_kernel.work_size(self.slots),)))
+                                 work("r", (2, streams)), work("group", (bocpd_kernel.work_size(self.slots),)))
 
     def _kernel_state(self, state: dict[str, np.ndarray], streams: int) -> tuple[dict[str, np.ndarray], tuple]:
         """The fused steps' view of the state: each array flat (``prefix + (streams,)``; contiguous, as
@@ -215,7 +214,7 @@ class BOCPD(ArrayLearner):
         (flat) and −1; or, with ``noise_sd``, a work array in their place (unused) and ``noise_sd²``."""
         if self.noise_sd is None:
             return flat_state["last"], flat_state["dvar"], -1.0
-        unused = self._work("r", flat)
+        unused = self._work("no noise state", flat)
         return unused, unused, self.noise_sd**2
 
     def _prune(self, w: np.ndarray, fresh: list[tuple[np.ndarray, np.ndarray | float]]) -> None:

@@ -2,10 +2,12 @@
 
 The NumPy reference (:meth:`BOCPD._step <driftlab.learners.bocpd.BOCPD._step>`) is the
 definition; at 10,000 streams its dozens of passes over ``(slots, 2, N)`` arrays cost more than
-the arithmetic.  Here the whole step is one call, :func:`step`: the errors axis-first and the
-noise estimate (:func:`prepare`: :func:`driftlab.learners.noise_scale_kernel.update`), then one
-loop, :func:`_groups`, that takes the streams :data:`driftlab.simd.LANES` (sixteen) at a time in
-explicit vectors (:mod:`driftlab.simd`) through the whole step:
+the arithmetic.  Here the whole step is one call, :func:`step`: the streams' counts checked
+(:func:`count_range`), the noise estimate (:func:`noise_variance`), then one loop, :func:`_groups`,
+that takes the streams :data:`driftlab.simd.LANES` (sixteen) at a time in explicit vectors
+(:mod:`driftlab.simd`) through the whole step — the errors read as the two columns of their
+``(N, 2)`` array (:func:`driftlab.simd.load_pairs`), the correction written back so
+(:func:`driftlab.simd.store_pairs`):
 
 1. per run: ``1/(n + 1)``, ``1/f = n/(n + 1)`` and the exponent ``−(z_x + z_y)/(2f)``; its
    exponential in single precision by :func:`exp32v` (the reference's
@@ -19,8 +21,8 @@ explicit vectors (:mod:`driftlab.simd`) through the whole step:
    by the sample, or the new one in its place; the correction.  Choices are selects, not
    branches (the comparisons are unpredictable).
 
-The last ``N mod 16`` streams run on copies padded with the last stream (:func:`spare`).  Why by
-hand, and sixteen lanes: :mod:`driftlab.learners.bocpd_t_kernel`'s docstring and
+The last ``N mod 16`` streams run on copies padded with the last stream (:func:`spare`,
+:func:`spare_rows`).  Why by hand, and sixteen lanes: :mod:`driftlab.learners.bocpd_t_kernel`'s docstring and
 ``docs/decisions.md``, decision 35 (the earlier form, some ten loops along the streams in blocks
 of 256, took 258 µs at 10,000 streams).
 
@@ -36,10 +38,10 @@ import math
 import numba
 import numpy as np
 
-import driftlab.learners.noise_scale_kernel as noise_scale_kernel
 from driftlab import simd
 from driftlab.kernel import JIT_OPTIONS
 from driftlab.learners.expf import C1, C2, LOG2E, LOW, P
+from driftlab.learners.noise_scale_kernel import update_rows
 
 _P0, _P1, _P2, _P3, _P4, _P5 = P
 _HALF, _ONE = np.float32(0.5), np.float32(1.0)
@@ -76,28 +78,45 @@ def exp32v(x):  # pragma: no cover - compiled
 
 
 @numba.njit(**JIT_OPTIONS)
-def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, tiny, correction, e, r,
+def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, tiny, correction, r,
          work):  # pragma: no cover - compiled
     """The whole step, in place; ``False``, with the state untouched, if a stream takes its first
-    error (the reference's case).  ``errors``, ``correction`` ``(N, 2)``; ``count`` ``(N,)``;
+    error (the reference's case).  ``errors``, ``correction`` ``(N, 2)``; ``count`` ``(N,)`` (int64);
     ``last``, ``dvar`` ``(2, N)`` the noise estimate's state, unused if ``noise_var > 0`` (a known
-    noise variance); ``w``, ``n`` ``(slots, N)``, ``m`` ``(slots, 2, N)`` the runs.  Work arrays:
-    ``e``, ``r`` ``(2, N)``; ``work`` of :func:`work_size`."""
+    noise variance); ``w``, ``n`` ``(slots, N)``, ``m`` ``(slots, 2, N)`` the runs.  Work arrays: ``r``
+    ``(2, N)``, ``work`` of :func:`work_size`."""
     streams = count.shape[0]
-    if not prepare(errors, count, last, dvar, memory, noise_var, e, r, 1):
+    if count_range(count, 1)[0] < 1:
         return False
     lanes = simd.LANES
     whole = streams - streams % lanes
-    _groups(whole, w, n, m, hazard, kappa, tiny, correction, e, r, work)
+    noise_variance(whole, errors, count, last, dvar, memory, noise_var, r)
+    _groups(whole, errors, r, w, n, m, hazard, kappa, tiny, correction, work)
     if whole < streams:  # the last streams, fewer than LANES: on copies, the last stream again in the spare lanes
         tail = streams - whole
         spare_w, spare_n, spare_m, spare_c = spare(w, whole), spare(n, whole), spare(m, whole), np.empty((lanes, 2))
-        _groups(lanes, spare_w, spare_n, spare_m, hazard, kappa, tiny, spare_c, spare(e, whole), spare(r, whole), work)
+        spare_last, spare_dvar = spare(last, whole), spare(dvar, whole)
+        spare_e, spare_r = spare_rows(errors, whole), np.empty((2, lanes))
+        noise_variance(lanes, spare_e, spare(count, whole), spare_last, spare_dvar, memory, noise_var, spare_r)
+        _groups(lanes, spare_e, spare_r, spare_w, spare_n, spare_m, hazard, kappa, tiny, spare_c, work)
         w[:, whole:] = spare_w[:, :tail]
         n[:, whole:] = spare_n[:, :tail]
         m[:, :, whole:] = spare_m[:, :, :tail]
         correction[whole:] = spare_c[:tail]
+        last[:, whole:] = spare_last[:, :tail]
+        dvar[:, whole:] = spare_dvar[:, :tail]
     return True
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def count_range(count, first):  # pragma: no cover - compiled
+    """The fewest errors a stream has taken (``first`` if every stream has taken at least as many:
+    the fused steps take a stream from its ``first``-th error on) and the most (0 if none)."""
+    fewest, most = first, 0
+    for c in count:
+        fewest = min(fewest, c)
+        most = max(most, c)
+    return fewest, most
 
 
 @numba.njit(**JIT_OPTIONS)
@@ -115,7 +134,28 @@ def spare(x, start):  # pragma: no cover - compiled
 
 
 @numba.njit(**JIT_OPTIONS)
-def _groups(stop, w, n, m, hazard, kappa, tiny, correction, e, r, work):  # pragma: no cover - compiled
+def spare_rows(x, start):  # pragma: no cover - compiled
+    """:func:`spare` of an ``(N, 2)`` array, whose streams are its rows."""
+    streams = x.shape[0]
+    out = np.empty((simd.LANES, 2), x.dtype)
+    for j in range(simd.LANES):
+        out[j] = x[min(start + j, streams - 1)]
+    return out
+
+
+@numba.njit(**JIT_OPTIONS)
+def noise_variance(stop, errors, count, last, dvar, memory, noise_var, r):  # pragma: no cover - compiled
+    """The noise variance of the streams up to ``stop`` into ``r`` ``(2, N)``: ``noise_var`` if ``> 0``,
+    else the online estimate (:func:`driftlab.learners.noise_scale_kernel.update_rows`), in a pass of
+    its own (in the loop over the groups it measured slower: ``docs/decisions.md``, decision 37)."""
+    if noise_var > 0.0:
+        r[:, :stop] = noise_var
+    else:
+        update_rows(errors, count, last, dvar, memory, r, stop)
+
+
+@numba.njit(**JIT_OPTIONS)
+def _groups(stop, errors, r, w, n, m, hazard, kappa, tiny, correction, work):  # pragma: no cover - compiled
     """The step of the streams up to ``stop`` (a multiple of ``LANES``), sixteen at a time, lane by lane
     the operations of the NumPy reference (:mod:`driftlab.simd`).  (The group's body is written in the
     loop, and the functions inlined into it are straight-line code: around a branch numba would
@@ -124,7 +164,7 @@ def _groups(stop, w, n, m, hazard, kappa, tiny, correction, e, r, work):  # prag
     lanes = simd.LANES
     inv_r_at, totals = _at(WORK_ROWS, 0, slots), _at(WORK_ROWS, 2, slots)
     for i in range(0, stop, lanes):
-        e0, e1 = simd.load(e, (0, i)), simd.load(e, (1, i))
+        e0, e1 = simd.load_pairs(errors, i)
         inv_r0, inv_r1 = 1.0 / simd.load(r, (0, i)), 1.0 / simd.load(r, (1, i))
         # 1. the predictive of the sample under each run, times its probability
         total = simd.splat(0.0)
@@ -147,7 +187,7 @@ def _groups(stop, w, n, m, hazard, kappa, tiny, correction, e, r, work):  # prag
             simd.store(work, totals, total)
             for lane in range(lanes):
                 if not work[totals + lane] > tiny:
-                    work[totals + lane] = _log_space_lane(e, w, n, m, kappa, work, i, lane)
+                    work[totals + lane] = _log_space_lane(errors, w, n, m, kappa, work, i, lane)
             total = simd.load(work, totals)
         # 3. the runs' probabilities normalised, the estimate (the runs grown by the sample), the
         #    pruning; every run grown, the least probable's place to a new run
@@ -157,7 +197,7 @@ def _groups(stop, w, n, m, hazard, kappa, tiny, correction, e, r, work):  # prag
         for k in range(slots):
             grow_run(w, n, m, work, _at(_U, k, slots), _at(_G, k, slots), k, i, low, high, merged, hazard, keep,
                      kappa, e0, e1, est0, est1)
-        store_correction(correction, i, est0, est1)
+        simd.store_pairs(correction, i, est0, est1)
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -165,7 +205,7 @@ def estimate(work, u0, g0, slots, total, m, e0, e1, i):  # pragma: no cover - co
     """The runs' probabilities (``slots`` vectors of ``work`` from ``u0``) normalised by their
     ``total``, in place, and the estimate: the runs' means grown by the sample (the errors ``e0``,
     ``e1``; ``1/(n + 1)`` the vectors from ``g0``) averaged, per axis.  Shared by both BOCPD steps,
-    as :func:`find_runs`, :func:`grow_run` and :func:`store_correction` are."""
+    as :func:`find_runs` and :func:`grow_run` are."""
     inverse = 1.0 / total
     est0, est1 = simd.zeros_like(total), simd.zeros_like(total)
     for k in range(slots):
@@ -215,37 +255,8 @@ def grow_run(w, n, m, work, u_at, g_at, k, i, low, high, merged, hazard, keep, k
     simd.store(m, (k, 1, i), simd.where(new, est1, mk + (e1 - mk) * gk))
 
 
-@numba.njit(inline="always", **JIT_OPTIONS)
-def store_correction(correction, i, est0, est1):  # pragma: no cover - compiled
-    """The estimate into rows ``i`` to ``i + LANES`` of ``correction`` ``(N, 2)``."""
-    for lane in range(simd.LANES):
-        correction[i + lane, 0] = simd.lane(est0, lane)
-        correction[i + lane, 1] = simd.lane(est1, lane)
-
-
-@numba.njit(inline="always", **JIT_OPTIONS)
-def prepare(errors, count, last, dvar, memory, noise_var, e, r, first):  # pragma: no cover - compiled
-    """The errors axis-first into ``e`` and the noise variance into ``r`` (``noise_var`` if ``> 0``, else
-    the online estimate); ``False``, with nothing but ``e`` written, if a stream has taken fewer than
-    ``first`` errors (the reference's cases)."""
-    streams = count.shape[0]
-    e0, e1 = e[0], e[1]
-    fewest = first
-    for i in range(streams):
-        e0[i] = errors[i, 0]
-        e1[i] = errors[i, 1]
-        fewest = min(fewest, count[i])
-    if fewest < first:
-        return False
-    if noise_var > 0.0:
-        r[...] = noise_var
-    else:
-        noise_scale_kernel.update(e, count, last, dvar, memory, r)
-    return True
-
-
 @numba.njit(**JIT_OPTIONS)
-def _log_space_lane(e, w, n, m, kappa, work, i, lane):  # pragma: no cover - compiled
+def _log_space_lane(errors, w, n, m, kappa, work, i, lane):  # pragma: no cover - compiled
     """Stream ``i + lane``'s runs weighed in log space (the reference's branch): the ``_U`` row of
     ``work`` gets the weights relative to the best predicting run — every run with a sample alike
     when none predicted this one at all.  Returns their total.  (``work`` holds ``1/(n + 1)`` per
@@ -257,8 +268,8 @@ def _log_space_lane(e, w, n, m, kappa, work, i, lane):  # pragma: no cover - com
     best = -np.inf
     for k in range(slots):
         f = n[k, at] * work[_at(_G, k, slots) + lane]
-        d0 = e[0, at] - m[k, 0, at]
-        d1 = e[1, at] - m[k, 1, at]
+        d0 = errors[at, 0] - m[k, 0, at]
+        d1 = errors[at, 1] - m[k, 1, at]
         quad = (d0 * d0 * inv_r0 + d1 * d1 * inv_r1) * f
         v = -0.5 * quad + math.log(f)
         work[_at(_U, k, slots) + lane] = v

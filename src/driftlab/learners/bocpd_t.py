@@ -249,10 +249,15 @@ class StudentBOCPD(BOCPD):
         streams = count.size
         flat, noise = self._kernel_state(state, streams)
         work = self._work
-        longest = int(count.max(initial=0)) + 1  # a run's samples are at most its stream's
-        table = self._a_table(min(longest, TABLE_MAX))
-        return bocpd_t_kernel.step(
-            errors.reshape(streams, 2), count.reshape(streams), *noise, flat["w"], flat["n"], flat["m"], flat["b"],
-            flat["logb"], self.hazard, self._kappa32, self._alpha32, _TINY32, longest > table.size, ERROR_MAX,
-            correction.reshape(streams, 2), table, work("e", (2, streams)), work("r", (2, streams)),
-            work("group", (bocpd_t_kernel.work_size(self.slots),), np.float32))
+
+        def step(table: np.ndarray) -> int:
+            return bocpd_t_kernel.step(
+                errors.reshape(streams, 2), count.reshape(streams), *noise, flat["w"], flat["n"], flat["m"],
+                flat["b"], flat["logb"], self.hazard, self._kappa32, self._alpha32, _TINY32, table, TABLE_MAX,
+                ERROR_MAX, correction.reshape(streams, 2), work("r", (2, streams)),
+                work("group", (bocpd_t_kernel.work_size(self.slots),), np.float32))
+
+        outcome = step(self._a_table(1))
+        if outcome == bocpd_t_kernel.SHORT_TABLE:  # a run may be longer than the table holds: grown, then again
+            outcome = step(self._a_table(min(int(count.max()) + 1, TABLE_MAX)))
+        return outcome == bocpd_t_kernel.DONE

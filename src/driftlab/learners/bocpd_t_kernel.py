@@ -1,11 +1,13 @@
 """The fused form of :class:`~driftlab.learners.bocpd_t.StudentBOCPD`'s step (numba).
 
 The NumPy reference (:meth:`StudentBOCPD._step <driftlab.learners.bocpd_t.StudentBOCPD._step>`) is
-the definition; here the whole step is one call, :func:`step`: the errors axis-first and the noise
-estimate (:func:`driftlab.learners.bocpd_kernel.prepare`, shared with BOCPD's kernel), then one
-loop, :func:`_groups`, that takes the streams :data:`driftlab.simd.LANES` (sixteen) at a time in
-explicit vectors (:mod:`driftlab.simd`) through the whole step, in single precision as the
-reference (the runs' state is float32; ``log(β_x β_y)`` float64):
+the definition; here the whole step is one call, :func:`step`: the streams' counts checked
+(:func:`driftlab.learners.bocpd_kernel.count_range`; and the table of ``A`` long enough), the noise
+estimate (:func:`~driftlab.learners.bocpd_kernel.noise_variance`), then one loop, :func:`_groups`,
+that takes the streams :data:`driftlab.simd.LANES` (sixteen) at a time in explicit vectors
+(:mod:`driftlab.simd`) through the whole step, in single precision as the reference (the runs'
+state is float32; ``log(β_x β_y)`` float64) — the errors and the correction as the columns of
+their ``(N, 2)`` arrays, as in BOCPD's kernel:
 
 1. per run: ``1/(κ + 1)``, per axis ``β' − β = κ (e − m)²/(2κ')`` and ``u = (β' − β)/β``, and
    ``A(n)`` (looked up in the reference's table, :func:`driftlab.learners.bocpd_t.a_table`, or past
@@ -22,8 +24,8 @@ reference (the runs' state is float32; ``log(β_x β_y)`` float64):
    and :func:`~driftlab.learners.bocpd_kernel.grow_run`, shared with BOCPD's kernel); the correction.
 
 The last ``N mod 16`` streams run on copies padded with the last stream
-(:func:`driftlab.learners.bocpd_kernel.spare`).  Why by hand, and why single precision:
-``docs/decisions.md``, decisions 35 and 36.
+(:func:`driftlab.learners.bocpd_kernel.spare`, :func:`~driftlab.learners.bocpd_kernel.spare_rows`).
+Why by hand, and why single precision: ``docs/decisions.md``, decisions 35 to 37.
 
 Every expression is the reference's, in its order of operations, and the sums over runs are added
 in the runs' order in both, so the two agree to the bit.  Arrays are flat: ``(slots, N)`` per run,
@@ -38,7 +40,16 @@ import numpy as np
 import driftlab.learners.logf as logf
 from driftlab import simd
 from driftlab.kernel import JIT_OPTIONS
-from driftlab.learners.bocpd_kernel import estimate, exp32v, find_runs, grow_run, prepare, spare, store_correction
+from driftlab.learners.bocpd_kernel import (
+    count_range,
+    estimate,
+    exp32v,
+    find_runs,
+    grow_run,
+    noise_variance,
+    spare,
+    spare_rows,
+)
 
 _L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7, _L8 = logf.P
 _F32 = np.float32
@@ -85,36 +96,53 @@ def a_far_v(n, kappa, alpha0):  # pragma: no cover - compiled
     return log32v(alpha) - _QUARTER / alpha - log1p32v(_ONE / n)
 
 
+#: :func:`step`'s outcomes: the reference's case (a stream's first or second error), nothing done;
+#: the step done; the table of ``A`` too short for the longest run, nothing done.
+REFERENCE, DONE, SHORT_TABLE = 0, 1, 2
+
+
 @numba.njit(**JIT_OPTIONS)
-def step(errors, count, last, dvar, memory, noise_var, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far,
-         error_max, correction, table, e, r, work):  # pragma: no cover - compiled
-    """The whole step, in place; ``False``, with the state untouched, if a stream takes its first or
-    second error (the reference's cases).  ``errors``, ``correction`` ``(N, 2)``; ``count`` ``(N,)``;
-    ``last``, ``dvar`` ``(2, N)`` the noise estimate's state, unused if ``noise_var > 0`` (a known
-    noise variance); ``w``, ``n`` ``(slots, N)``, ``m``, ``b`` ``(slots, 2, N)`` the runs (float32),
-    ``logb`` ``(slots, N)`` (float64); ``kappa``, ``alpha0``, ``tiny`` float32; ``far`` whether a run
-    may be longer than ``table`` (:func:`~driftlab.learners.bocpd_t.a_table`'s); the errors are taken
-    within ``±error_max``.  Work arrays:
-    ``e``, ``r`` ``(2, N)``; ``work`` float32, of :func:`work_size`."""
+def step(errors, count, last, dvar, memory, noise_var, w, n, m, b, logb, hazard, kappa, alpha0, tiny, table,
+         table_max, error_max, correction, r, work):  # pragma: no cover - compiled
+    """The whole step, in place; :data:`DONE`, or, with the state untouched, :data:`REFERENCE` (a stream
+    takes its first or second error: the reference's cases) or :data:`SHORT_TABLE` (a run may be longer
+    than ``table``, :func:`~driftlab.learners.bocpd_t.a_table`'s, which holds fewer than ``table_max``
+    values: grow it to the longest count + 1).  ``errors``, ``correction`` ``(N, 2)``; ``count``
+    ``(N,)`` (int64); ``last``, ``dvar`` ``(2, N)`` the noise estimate's state, unused if ``noise_var >
+    0`` (a known noise variance); ``w``, ``n`` ``(slots, N)``, ``m``, ``b`` ``(slots, 2, N)`` the runs
+    (float32), ``logb`` ``(slots, N)`` (float64); ``kappa``, ``alpha0``, ``tiny`` float32; runs longer
+    than a full table (of ``table_max``) take ``A`` from its series; the errors are taken within
+    ``±error_max``.  Work arrays: ``r`` ``(2, N)``; ``work`` float32, of :func:`work_size`."""
     streams = count.shape[0]
-    if not prepare(errors, count, last, dvar, memory, noise_var, e, r, 2):
-        return False
+    fewest, most = count_range(count, 2)
+    if fewest < 2:
+        return REFERENCE
+    far = most + 1 > table.shape[0]  # a run's samples are at most its stream's
+    if far and table.shape[0] < table_max:
+        return SHORT_TABLE
     lanes = simd.LANES
     whole = streams - streams % lanes
-    _groups(whole, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far, error_max, correction, table, e, r, work)
+    noise_variance(whole, errors, count, last, dvar, memory, noise_var, r)
+    _groups(whole, errors, r, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far, error_max, correction, table, work)
     if whole < streams:  # the last streams, fewer than LANES: on copies, the last stream again in the spare lanes
         tail = streams - whole
         spare_w, spare_n, spare_m, spare_b = spare(w, whole), spare(n, whole), spare(m, whole), spare(b, whole)
         spare_logb, spare_c = spare(logb, whole), np.empty((lanes, 2))
-        _groups(lanes, spare_w, spare_n, spare_m, spare_b, spare_logb, hazard, kappa, alpha0, tiny, far, error_max,
-                spare_c, table, spare(e, whole), spare(r, whole), work)
+        spare_last, spare_dvar = spare(last, whole), spare(dvar, whole)
+        spare_e, spare_r = spare_rows(errors, whole), np.empty((2, lanes))
+        noise_variance(lanes, spare_e, spare(count, whole), spare_last, spare_dvar, memory, noise_var,
+                       spare_r)
+        _groups(lanes, spare_e, spare_r, spare_w, spare_n, spare_m, spare_b, spare_logb, hazard, kappa, alpha0, tiny,
+                far, error_max, spare_c, table, work)
         w[:, whole:] = spare_w[:, :tail]
         n[:, whole:] = spare_n[:, :tail]
         logb[:, whole:] = spare_logb[:, :tail]
         m[:, :, whole:] = spare_m[:, :, :tail]
         b[:, :, whole:] = spare_b[:, :, :tail]
         correction[whole:] = spare_c[:tail]
-    return True
+        last[:, whole:] = spare_last[:, :tail]
+        dvar[:, whole:] = spare_dvar[:, :tail]
+    return DONE
 
 
 #: The rows of :func:`_groups`' ``work``, each of ``slots`` vectors (:func:`_at`): the runs' weights,
@@ -136,8 +164,8 @@ def _at(row, k, slots):  # pragma: no cover - compiled
 
 
 @numba.njit(**JIT_OPTIONS)
-def _groups(stop, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far, error_max, correction, table, e, r,
-            work):  # pragma: no cover - compiled
+def _groups(stop, errors, r, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far,
+            error_max, correction, table, work):  # pragma: no cover - compiled
     """The step of the streams up to ``stop`` (a multiple of ``LANES``), sixteen at a time, lane by lane
     the operations of the NumPy reference (:mod:`driftlab.simd`); ``work`` of :func:`work_size`.  (The
     group's body is written in the loop, and the functions inlined into it are straight-line code:
@@ -148,8 +176,10 @@ def _groups(stop, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far, error_max,
     size = np.int32(table.shape[0])
     keep = 1.0 - hazard
     for i in range(0, stop, lanes):
-        e0, e1 = _clipped(simd.load(e, (0, i)), error_max), _clipped(simd.load(e, (1, i)), error_max)
-        prior0, prior1 = simd.to_f32(simd.load(r, (0, i))) * alpha0, simd.to_f32(simd.load(r, (1, i))) * alpha0
+        x0, x1 = simd.load_pairs(errors, i)
+        r0, r1 = simd.load(r, (0, i)), simd.load(r, (1, i))
+        e0, e1 = _clipped(x0, error_max), _clipped(x1, error_max)
+        prior0, prior1 = simd.to_f32(r0) * alpha0, simd.to_f32(r1) * alpha0
         # 1. per run: the growth, β' − β, u and A; the growths of log(β_x β_y); the log predictives
         for k in range(slots):
             nk = simd.load(n, (k, i))
@@ -221,4 +251,4 @@ def _groups(stop, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far, error_max,
             simd.store(b, (k, 1, i), simd.where(new, prior1, b1 + simd.load(work, _at(_DELTA + 1, k, slots))))
             growth = simd.to_f64(simd.load(work, _at(_GROWTH, k, slots)))
             simd.store(logb, (k, i), simd.where(new, log_prior, simd.load(logb, (k, i)) + growth))
-        store_correction(correction, i, est0, est1)
+        simd.store_pairs(correction, i, simd.to_f64(est0), simd.to_f64(est1))

@@ -27,6 +27,43 @@ def steady_update(v, d, weight):  # pragma: no cover - compiled
     return v + (min(d * d, v * _CAP) * _INV_KAPPA - v) * weight
 
 
+@numba.njit(inline="always", **JIT_OPTIONS)
+def group_weight(count, i, memory):  # pragma: no cover - compiled
+    """Streams ``i`` to ``i + LANES``: their counts as floats and the weight of their new difference
+    (0 before the first, ``1 / min(max(n, 1), memory)`` after)."""
+    c = simd.from_bits(simd.load(count, i) | _TWO_52_BITS) - _TWO_52  # the count as a float (0 ≤ c < 2^52)
+    bounded = simd.where(1.0 > c, 1.0, c)
+    return c, simd.where(c < 1.0, 0.0, 1.0 / simd.where(float(memory) < bounded, float(memory), bounded))
+
+
+@numba.njit(inline="always", **JIT_OPTIONS)
+def group_variance(e, c, weight, last, dvar, a, i):  # pragma: no cover - compiled
+    """Streams ``i`` to ``i + LANES`` of axis ``a`` take the errors ``e`` (a vector; ``c``, ``weight`` of
+    :func:`group_weight`): ``last`` and ``dvar`` updated in place, ``σ̂²`` returned."""
+    d = e - simd.load(last, (a, i))
+    d2 = d * d
+    v = simd.load(dvar, (a, i))
+    cap = v * _CAP
+    t = simd.where(c < 2.0, d2, simd.where(d2 <= cap, d2, cap) * _INV_KAPPA)
+    v = v + (t - v) * weight
+    simd.store(dvar, (a, i), v)
+    simd.store(last, (a, i), e)
+    s = v * 0.5
+    return simd.where(s >= MIN_VARIANCE, s, MIN_VARIANCE)
+
+
+@numba.njit(**JIT_OPTIONS)
+def update_rows(errors, count, last, dvar, memory, out, stop):  # pragma: no cover - compiled
+    """:func:`update` of the streams up to ``stop`` (a multiple of ``LANES``) for errors as the learners
+    take them, ``(N, 2)`` (a stream a row: its two columns read as vectors, :func:`driftlab.simd.load_pairs`);
+    the same operations."""
+    for i in range(0, stop, simd.LANES):
+        e0, e1 = simd.load_pairs(errors, i)
+        c, weight = group_weight(count, i, memory)
+        simd.store(out, (0, i), group_variance(e0, c, weight, last, dvar, 0, i))
+        simd.store(out, (1, i), group_variance(e1, c, weight, last, dvar, 1, i))
+
+
 @numba.njit(**JIT_OPTIONS)
 def update(errors, count, last, dvar, memory, out):  # pragma: no cover - compiled
     """In place, for flat arrays: ``errors``, ``last``, ``dvar``, ``out`` ``(2, N)``; ``count`` ``(N,)``.
@@ -36,21 +73,9 @@ def update(errors, count, last, dvar, memory, out):  # pragma: no cover - compil
     streams = count.shape[0]
     whole = streams - streams % simd.LANES
     for i in range(0, whole, simd.LANES):
-        c = simd.from_bits(simd.load(count, i) | _TWO_52_BITS) - _TWO_52  # the count as a float (0 ≤ c < 2^52)
-        bounded = simd.where(1.0 > c, 1.0, c)
-        weight = simd.where(c < 1.0, 0.0, 1.0 / simd.where(float(memory) < bounded, float(memory), bounded))
-        for a in range(2):
-            e = simd.load(errors, (a, i))
-            d = e - simd.load(last, (a, i))
-            d2 = d * d
-            v = simd.load(dvar, (a, i))
-            cap = v * _CAP
-            t = simd.where(c < 2.0, d2, simd.where(d2 <= cap, d2, cap) * _INV_KAPPA)
-            v = v + (t - v) * weight
-            simd.store(dvar, (a, i), v)
-            simd.store(last, (a, i), e)
-            s = v * 0.5
-            simd.store(out, (a, i), simd.where(s >= MIN_VARIANCE, s, MIN_VARIANCE))
+        c, weight = group_weight(count, i, memory)
+        simd.store(out, (0, i), group_variance(simd.load(errors, (0, i)), c, weight, last, dvar, 0, i))
+        simd.store(out, (1, i), group_variance(simd.load(errors, (1, i)), c, weight, last, dvar, 1, i))
     for a in range(2):
         for i in range(whole, streams):
             c = count[i]
