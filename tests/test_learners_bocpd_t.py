@@ -122,6 +122,27 @@ def test_the_fused_kernel_gives_the_numpy_references_results(params, small_batch
     assert np.isfinite(out["numba"]).all()
 
 
+def test_a_new_runs_prior_noise_is_logged_alike_where_its_product_overflows(small_batches_fused):
+    """A new run's ``log(β₀_x β₀_y)`` is one logarithm of the product where that is a normal float32
+    number, two logarithms where it is not (noise of 10¹¹ on some streams: the product overflows);
+    the fused step picks the same per stream, in a group where both occur, and gives the
+    reference's corrections to the bit."""
+    from driftlab.learners.bocpd_t import _log_product
+
+    b = np.array([[[1e20, 2.0, 1e-30], [1e20, 3.0, 1e-20]]], np.float32)  # overflowing, normal, below normal
+    np.testing.assert_allclose(_log_product(b)[0], np.log(b[0, 0].astype(float) * b[0, 1]), rtol=1e-6)
+    rng = np.random.default_rng(9)
+    errors = rng.normal(0.0, 1.0, (60, 20, 2))
+    errors[:, ::3] *= 1e11
+    out = {}
+    for kernel in ("numpy", "numba"):
+        with use_kernel(kernel):
+            learner = make_learner("bocpd-t").reset(20)
+            out[kernel] = np.array([learner.update(e) for e in errors])
+    np.testing.assert_array_equal(out["numba"].view(np.int64), out["numpy"].view(np.int64))
+    assert np.isfinite(out["numba"]).all()
+
+
 def test_runs_past_the_table_take_the_asymptotic_a_in_both_steps(monkeypatch, small_batches_fused):
     """``A`` is looked up by run length; past ``TABLE_MAX`` samples it is ``a_far``'s.  With a table of 16
     runs the longer runs take it: both steps the same corrections (to the bit), and the full table's

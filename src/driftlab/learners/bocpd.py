@@ -195,18 +195,22 @@ class BOCPD(ArrayLearner):
         """The fused steps' view of the state: each array flat (``prefix + (streams,)``; contiguous, as
         :meth:`~driftlab.learners.stateful.ArrayLearner._update` makes a masked step's copies),
         and the noise arguments ``(last, dvar, memory, noise_var)`` (:meth:`_noise_args`).  Kept for the
-        learner's own state while its arrays stay (a reset makes new ones; a copied learner's views are
-        copies, not views): a step's Python costs less."""
+        learner's own state dict (a reset makes a new one, whose arrays are new; a copied or pickled
+        learner starts without them, :meth:`__getstate__`): a step's Python costs less."""
         cached = self._kernel_cache
-        if state is self._state and cached is not None and cached[0] == streams \
-                and all(view.base is state[name] for name, view in cached[1].items()):  # not a copied learner's
-            return cached[1], cached[2]
+        if cached is not None and cached[0] is state and cached[1] == streams:
+            return cached[2], cached[3]
         flat = {name: state[name].reshape(prefix + (streams,)) for name, (prefix, _) in self._layout().items()}
         last, dvar, noise_var = self._noise_args(flat, (2, streams))
         noise = (last, dvar, self.memory, noise_var)
         if state is self._state:
-            self._kernel_cache = (streams, flat, noise)
+            self._kernel_cache = (state, streams, flat, noise)
         return flat, noise
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The learner without :meth:`_kernel_state`'s views, for a copy or a pickle: a copy's views
+        would be copies of the arrays, not views of the copy's own."""
+        return {**self.__dict__, "_kernel_cache": None}
 
     def _noise_args(self, flat_state: dict[str, np.ndarray],
                     flat: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:

@@ -55,6 +55,7 @@ _L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7, _L8 = logf.P
 _F32 = np.float32
 _ONE, _HALF, _QUARTER, _ZERO = _F32(1.0), _F32(0.5), _F32(0.25), _F32(0.0)
 _F_SHIFT, _F_FIELD = np.int32(logf.EXPONENT_SHIFT), np.int32(logf.EXPONENT_FIELD)
+_TINY_NORMAL, _LARGEST = np.finfo(np.float32).tiny, np.finfo(np.float32).max
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -85,8 +86,11 @@ def log1p32v(t):  # pragma: no cover - compiled
 
 @numba.njit(inline="always", **JIT_OPTIONS)
 def _clipped(x, bound):  # pragma: no cover - compiled
-    """The errors within ±``bound``, in single precision (as ``np.clip``, then ``astype``)."""
-    return simd.to_f32(simd.where(bound < x, bound, simd.where(x < -bound, -bound, x)))
+    """The errors ``x`` (float64) within ±``bound`` (float32), in single precision — as the reference's
+    ``np.clip`` then ``astype``: rounding to float32 keeps the order, so clipping after it gives the
+    same numbers, on half the registers."""
+    y = simd.to_f32(x)
+    return simd.where(bound < y, bound, simd.where(y < -bound, -bound, y))
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -175,10 +179,11 @@ def _groups(stop, errors, r, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far,
     lanes = simd.LANES
     size = np.int32(table.shape[0])
     keep = 1.0 - hazard
+    bound = np.float32(error_max)
     for i in range(0, stop, lanes):
         x0, x1 = simd.load_pairs(errors, i)
         r0, r1 = simd.load(r, (0, i)), simd.load(r, (1, i))
-        e0, e1 = _clipped(x0, error_max), _clipped(x1, error_max)
+        e0, e1 = _clipped(x0, bound), _clipped(x1, bound)
         prior0, prior1 = simd.to_f32(r0) * alpha0, simd.to_f32(r1) * alpha0
         # 1. per run: the growth, β' − β, u and A; the growths of log(β_x β_y); the log predictives
         for k in range(slots):
@@ -240,7 +245,13 @@ def _groups(stop, errors, r, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far,
         # 3. the probabilities normalised, the estimate (the runs grown by the sample), the pruning;
         #    every run grown — κ, m, β, log(β_x β_y) — or a new run in the least probable's place
         est0, est1 = estimate(work, _at(_U, 0, slots), _at(_G, 0, slots), slots, total, m, e0, e1, i)
-        log_prior = simd.to_f64(log32v(prior0) + log32v(prior1))
+        product = prior0 * prior1  # log(β₀_x β₀_y) by one logarithm where the product is a normal number
+        if simd.all_lanes(product >= _TINY_NORMAL) and simd.all_lanes(product <= _LARGEST):
+            log_prior = simd.to_f64(log32v(product))
+        else:
+            normal = simd.where(product >= _TINY_NORMAL, product, _F32(np.inf)) <= _LARGEST
+            log_prior = simd.to_f64(simd.where(normal, log32v(simd.where(normal, product, _ONE)),
+                                               log32v(prior0) + log32v(prior1)))
         low, high, merged = find_runs(work, _at(_U, 0, slots), slots, keep)
         for k in range(slots):
             grow_run(w, n, m, work, _at(_U, k, slots), _at(_G, k, slots), k, i, low, high, merged, hazard, keep,
