@@ -215,4 +215,4 @@ def test_the_logarithms_are_within_an_ulp_and_the_fused_ones_the_references_bit_
     assert log32(np.array([np.inf], np.float32))[0] == np.float32(128 * np.log(2.0))
     small = t32 < 1e30
     exact = np.log1p(t32[small].astype(np.float64))
-    assert np.all(np.abs(log1p32(t32[small]) - exact) <= 2.5e-7 * exact)
+    assert np.all(np.abs(log1p32(t32[small]) - exact) <= 1.6 * np.spacing(exact.astype(np.float32)))

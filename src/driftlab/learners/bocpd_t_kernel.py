@@ -81,7 +81,8 @@ def log1p32v(t):  # pragma: no cover - compiled
     """:func:`driftlab.learners.logf.log1p32` of each lane of a :data:`driftlab.simd.f32v` (``t ≥ 0``)."""
     t = simd.where(logf.T_MAX < t, logf.T_MAX, t)
     u = t + _ONE
-    return simd.where(u == _ONE, t, log32v(u) * (t / (u - _ONE)))
+    c = t - (u - _ONE)
+    return log32v(u) + c * simd.from_bits(logf.RECIPROCAL_EXPONENT - (simd.bits(u) & logf.EXPONENT_BITS))
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)

@@ -4,8 +4,12 @@ S. L. Moshier, *Cephes Math Library*, ``logf.c``: ``x = 2^k f`` with ``f`` in ``
 bits of ``x``), ``log x = k ln 2 + g − g²/2 + g³ P(g)`` with ``g = f − 1`` and ``P`` of degree 8 (here
 evaluated by Estrin's scheme: shorter chains of dependent operations than Horner's; ``ln 2`` in
 two parts, so that ``k ln 2`` adds no rounding); within two ulps of ``log``.  ``log1p32(t)`` is
-``log u · t/(u − 1)`` for ``u = 1 + t`` rounded (Kahan's: the factor undoes ``u``'s rounding), and
-``t`` where ``u`` is 1 — as accurate for the small ``t`` a long run's sample brings as for large.
+``log u + c/u`` for ``u = 1 + t`` rounded and ``c = t − (u − 1)`` its rounding error, exact (the
+correction term of fdlibm's ``log1p``, ``s_log1p.c``) — with ``1/u`` taken as ``2^−e``, ``u``'s
+binary exponent, from its bits: ``c`` is below half an ulp of ``u``, so a factor within 2 of
+``1/u`` leaves the result within rounding, and there is no division.  As accurate for the small
+``t`` a long run's sample brings as for large: within 1.6 ulps of ``log1p`` from 10⁻³⁰ to 10³⁰
+(Kahan's ``log u · t/(u − 1)``, the form before, within 2.3, and a division slower).
 
 The Student-t BOCPD (:class:`~driftlab.learners.bocpd_t.StudentBOCPD`) takes its predictives'
 logarithms by them; its fused step (:mod:`driftlab.learners.bocpd_t_kernel`) computes the same
@@ -34,6 +38,9 @@ HALF_EXPONENT = np.int32(0x3F000000)
 TWO_23, TWO_23_BITS = _F32(2.0**23), np.int32(0x4B000000)
 #: The largest ``t`` :func:`log1p32` takes as it is (larger: this; its log is 69).
 T_MAX = _F32(1e30)
+#: The bits of ``2^−e`` for a float32 of exponent ``e`` in ``[1, 2)``: this less its exponent field.
+RECIPROCAL_EXPONENT = np.int32(254 << EXPONENT_SHIFT)
+EXPONENT_BITS = np.int32(EXPONENT_FIELD << EXPONENT_SHIFT)
 
 
 def log32(x: np.ndarray) -> np.ndarray:
@@ -58,5 +65,6 @@ def log1p32(t: np.ndarray) -> np.ndarray:
     :data:`T_MAX` taken as it)."""
     t = np.minimum(np.asarray(t, dtype=np.float32), T_MAX)
     u = t + _F32(1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(u == _F32(1.0), t, log32(u) * (t / (u - _F32(1.0))))
+    c = t - (u - _F32(1.0))  # u's rounding error, exact
+    scale = (RECIPROCAL_EXPONENT - (u.view(np.int32) & EXPONENT_BITS)).view(np.float32)  # 2^−e, within 2 of 1/u
+    return log32(u) + c * scale
