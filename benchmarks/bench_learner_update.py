@@ -4,9 +4,12 @@ Every learner updates a whole fleet in one call (arrays ``(N, 2)``); per-object 
 (river's ``stats.EWMean``, ``drift.PageHinkley``; filterpy's ``KalmanFilter``) update one
 stream per call, so the same step for 10,000 robots is 10,000 calls — that cost, for one
 stream, is printed alongside for scale.  Each learner is timed on the same errors, interleaved
-with IAM (the baseline) in every repetition, so a busy machine slows both alike; the
-figure is the median over repetitions of the fastest of ``--number`` calls, in the steady state
-(after 120 updates: past the new learners' warm-ups).  Target: every learner within 10x of IAM.
+with IAM (the baseline) in every repetition, so a busy machine slows both alike: a time is the
+fastest of ``--number`` calls, in the steady state (after 120 updates: past the new learners'
+warm-ups); the printed time is its median over repetitions, and the ratio the median over
+repetitions of the learner's time over the IAM time measured just before it (paired, so that
+the VM's speed, which moves within minutes, is the same for both).  Target: every learner
+within 10x of IAM.
 
 For scale it also prints the time of one element-wise NumPy pass (``np.multiply(a, b, out=c)``)
 over the arrays each learner's step works on — one value per robot and axis, ``(2, N)``;
@@ -96,19 +99,24 @@ def main() -> None:
     errors = np.random.default_rng(0).normal([2.0, -1.0], 1.5, (WARM_UP + 40, args.robots, 2))
     names = [n for n in LEARNERS if n != "iam"]
     times: dict[str, list[float]] = {n: [] for n in ["iam", *names]}
+    ratios: dict[str, list[float]] = {n: [] for n in names}
     for _ in range(args.repeat):
-        for name in names:  # IAM interleaved with each learner
-            times["iam"].append(time_update("iam", errors, args.number))
+        for name in names:  # IAM interleaved with each learner: the pair measured alike
+            baseline = time_update("iam", errors, args.number)
+            times["iam"].append(baseline)
             times[name].append(time_update(name, errors, args.number))
+            ratios[name].append(times[name][-1] / baseline)
     iam = float(np.median(times["iam"]))
     print(f"time per update at {args.robots:,} robots (median of {args.repeat} x fastest of {args.number} calls; "
-          f"kernels: {kernel_name()})")
+          f"x IAM: the median of the {args.repeat} ratios to the IAM time measured next to it; kernels: "
+          f"{kernel_name()})")
     print(f"{'learner':<10} {'time':>10} {'x IAM':>7}  target <= {TARGET_RATIO:g}x")
-    worst = 0.0
+    worst, slowest = 0.0, "iam"
     for name in ["iam", *names]:
         t = float(np.median(times[name]))
-        ratio = t / iam
-        worst = max(worst, ratio)
+        ratio = float(np.median(ratios[name])) if name in ratios else 1.0
+        if ratio > worst:
+            worst, slowest = ratio, name
         flag = "" if ratio <= TARGET_RATIO else "  over target"
         print(f"{name:<10} {t * 1e6:8.0f} µs {ratio:6.1f}x{flag}")
     banks = {"(2, N): a value per robot and axis": (2, args.robots),
@@ -124,7 +132,7 @@ def main() -> None:
             print(f"  {label:<24} {t * 1e6:8.2f} µs/stream -> {t * args.robots * 1e3:7.1f} ms per fleet step "
                   f"({t * args.robots / iam:,.0f}x IAM)")
     verdict = "within" if worst <= TARGET_RATIO else "over"
-    print(f"slowest learner: {worst:.1f}x IAM ({verdict} the {TARGET_RATIO:g}x target)")
+    print(f"slowest learner: {slowest}, {worst:.1f}x IAM ({verdict} the {TARGET_RATIO:g}x target)")
 
 
 if __name__ == "__main__":
