@@ -22,7 +22,7 @@ that takes the streams :data:`driftlab.simd.LANES` (sixteen) at a time in explic
    branches (the comparisons are unpredictable).
 
 The last ``N mod 16`` streams run on copies padded with the last stream (:func:`spare`,
-:func:`spare_rows`).  Why by hand, and sixteen lanes: :mod:`driftlab.learners.bocpd_t_kernel`'s docstring and
+:func:`spare_noise`).  Why by hand, and sixteen lanes: :mod:`driftlab.learners.bocpd_t_kernel`'s docstring and
 ``docs/decisions.md``, decision 35 (the earlier form, some ten loops along the streams in blocks
 of 256, took 258 µs at 10,000 streams).
 
@@ -95,16 +95,12 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, hazard, kappa, t
     if whole < streams:  # the last streams, fewer than LANES: on copies, the last stream again in the spare lanes
         tail = streams - whole
         spare_w, spare_n, spare_m, spare_c = spare(w, whole), spare(n, whole), spare(m, whole), np.empty((lanes, 2))
-        spare_last, spare_dvar = spare(last, whole), spare(dvar, whole)
-        spare_e, spare_r = spare_rows(errors, whole), np.empty((2, lanes))
-        noise_variance(lanes, spare_e, spare(count, whole), spare_last, spare_dvar, memory, noise_var, spare_r)
+        spare_e, spare_r = spare_noise(whole, errors, count, last, dvar, memory, noise_var)
         _groups(lanes, spare_e, spare_r, spare_w, spare_n, spare_m, hazard, kappa, tiny, spare_c, work)
         w[:, whole:] = spare_w[:, :tail]
         n[:, whole:] = spare_n[:, :tail]
         m[:, :, whole:] = spare_m[:, :, :tail]
         correction[whole:] = spare_c[:tail]
-        last[:, whole:] = spare_last[:, :tail]
-        dvar[:, whole:] = spare_dvar[:, :tail]
     return True
 
 
@@ -131,6 +127,19 @@ def spare(x, start):  # pragma: no cover - compiled
         for j in range(simd.LANES):
             out[row, j] = flat[row, min(start + j, streams - 1)]
     return out.reshape(x.shape[:-1] + (simd.LANES,))
+
+
+@numba.njit(**JIT_OPTIONS)
+def spare_noise(whole, errors, count, last, dvar, memory, noise_var):  # pragma: no cover - compiled
+    """The errors and noise variance of the streams from ``whole`` (fewer than ``LANES``) on copies
+    padded as :func:`spare`'s, their noise estimate's state updated in place."""
+    tail = count.shape[0] - whole
+    spare_last, spare_dvar = spare(last, whole), spare(dvar, whole)
+    spare_e, spare_r = spare_rows(errors, whole), np.empty((2, simd.LANES))
+    noise_variance(simd.LANES, spare_e, spare(count, whole), spare_last, spare_dvar, memory, noise_var, spare_r)
+    last[:, whole:] = spare_last[:, :tail]
+    dvar[:, whole:] = spare_dvar[:, :tail]
+    return spare_e, spare_r
 
 
 @numba.njit(**JIT_OPTIONS)

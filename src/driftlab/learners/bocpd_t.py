@@ -53,10 +53,11 @@ kept in double.  The logarithms are Cephes' ``logf`` and a ``log1p`` from it
 (:func:`~driftlab.learners.expf.exp32`), each written out so that the fused step
 (:mod:`driftlab.learners.bocpd_t_kernel`, sixteen streams at a time in explicit vectors) computes
 them operation for operation: the two steps are tested equal to the bit.  Against the same
-learner in double precision the corrections differ by at most 9e-6 (in the errors' unit: 600
-steps of 400 streams with a change of mean and noise), the learner benchmark's RMSEs not in their
-second decimal; the single precision halves the step's vector operations and memory, which
-brings its update at 10,000 robots within 10× of IAM's (``docs/decisions.md``, decision 36).
+learner in double precision the corrections differ by a median 2e-7 and at most 4e-5 (in the
+errors' unit: 600 steps of 400 streams whose mean and noise, 1 → 3, change at step 300), the
+learner benchmark's RMSEs not in their second decimal; the single precision halves the step's
+vector operations and memory, which brings its update at 10,000 robots within 10× of IAM's
+(``docs/decisions.md``, decisions 36 and 37).
 Errors are taken within ±:data:`ERROR_MAX` (their squares, summed over a run, must stay below
 float32's largest number); a run longer than 2^24 samples (a week at 30 samples/s) stops
 lengthening (``κ`` + 1 rounds to ``κ``), its weights unharmed.  A stream whose weights

@@ -24,7 +24,7 @@ their ``(N, 2)`` arrays, as in BOCPD's kernel:
    and :func:`~driftlab.learners.bocpd_kernel.grow_run`, shared with BOCPD's kernel); the correction.
 
 The last ``N mod 16`` streams run on copies padded with the last stream
-(:func:`driftlab.learners.bocpd_kernel.spare`, :func:`~driftlab.learners.bocpd_kernel.spare_rows`).
+(:func:`driftlab.learners.bocpd_kernel.spare`, :func:`~driftlab.learners.bocpd_kernel.spare_noise`).
 Why by hand, and why single precision: ``docs/decisions.md``, decisions 35 to 37.
 
 Every expression is the reference's, in its order of operations, and the sums over runs are added
@@ -48,7 +48,7 @@ from driftlab.learners.bocpd_kernel import (
     grow_run,
     noise_variance,
     spare,
-    spare_rows,
+    spare_noise,
 )
 
 _L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7, _L8 = logf.P
@@ -133,10 +133,7 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, b, logb, hazard,
         tail = streams - whole
         spare_w, spare_n, spare_m, spare_b = spare(w, whole), spare(n, whole), spare(m, whole), spare(b, whole)
         spare_logb, spare_c = spare(logb, whole), np.empty((lanes, 2))
-        spare_last, spare_dvar = spare(last, whole), spare(dvar, whole)
-        spare_e, spare_r = spare_rows(errors, whole), np.empty((2, lanes))
-        noise_variance(lanes, spare_e, spare(count, whole), spare_last, spare_dvar, memory, noise_var,
-                       spare_r)
+        spare_e, spare_r = spare_noise(whole, errors, count, last, dvar, memory, noise_var)
         _groups(lanes, spare_e, spare_r, spare_w, spare_n, spare_m, spare_b, spare_logb, hazard, kappa, alpha0, tiny,
                 far, error_max, spare_c, table, work)
         w[:, whole:] = spare_w[:, :tail]
@@ -145,8 +142,6 @@ def step(errors, count, last, dvar, memory, noise_var, w, n, m, b, logb, hazard,
         m[:, :, whole:] = spare_m[:, :, :tail]
         b[:, :, whole:] = spare_b[:, :, :tail]
         correction[whole:] = spare_c[:tail]
-        last[:, whole:] = spare_last[:, :tail]
-        dvar[:, whole:] = spare_dvar[:, :tail]
     return DONE
 
 
