@@ -135,16 +135,8 @@ class Heading(ArrayLearner):
 
     def _update(self, errors: np.ndarray, mask: np.ndarray | None) -> None:
         command = self._command
-        if mask is not None:
-            index = {name: (slice(None),) * len(prefix) + (mask,) for name, (prefix, _) in self._layout().items()}
-            state = {name: values[index[name]] for name, values in self._state.items()}  # copies
-            correction = self._correction[mask]
-            self._learn(errors[mask], None if command is None else command[mask], correction, state)
-            self._correction[mask] = correction
-            for name, values in state.items():
-                self._state[name][index[name]] = values
-        else:
-            self._learn(errors, command, self._correction, self._state)
+        self._on_streams(mask, lambda select, correction, state:
+                         self._learn(errors[select], None if command is None else command[select], correction, state))
 
     def _step(self, errors: np.ndarray, count: np.ndarray, correction: np.ndarray,
               state: dict[str, np.ndarray]) -> None:  # pragma: no cover - _update calls _learn

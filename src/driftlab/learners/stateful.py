@@ -12,6 +12,8 @@ fill the initial values in :meth:`ArrayLearner._initialise` and write one step,
 from __future__ import annotations
 
 from abc import abstractmethod
+from collections.abc import Callable
+from types import EllipsisType
 
 import numpy as np
 
@@ -70,14 +72,22 @@ class ArrayLearner(Learner):
         self._initialise(self._state)
 
     def _update(self, errors: np.ndarray, mask: np.ndarray | None) -> None:
+        self._on_streams(mask, lambda select, correction, state:
+                         self._step(errors[select], self._count[select], correction, state))
+
+    def _on_streams(self, mask: np.ndarray | None,
+                    step: Callable[[np.ndarray | EllipsisType, np.ndarray, dict[str, np.ndarray]], None]) -> None:
+        """Run ``step(select, correction, state)`` on the streams ``mask`` selects: with no mask on the
+        learner's own arrays (``select`` is ``...``), else on copies of the selected streams'
+        correction and state — contiguous, as the fused steps' vector loads need them — written back
+        after it (``select`` is the mask, for the caller's per-stream inputs)."""
         if mask is None:
-            self._step(errors, self._count, self._correction, self._state)
+            step(..., self._correction, self._state)
             return
         index = {name: (slice(None),) * len(prefix) + (mask,) for name, (prefix, _) in self._layout().items()}
-        # copies of the selected streams, contiguous (as the fused steps' vector loads need them)
         state = {name: np.ascontiguousarray(self._state[name][index[name]]) for name in self._state}
         correction = self._correction[mask]
-        self._step(errors[mask], self._count[mask], correction, state)
+        step(mask, correction, state)
         self._correction[mask] = correction
         for name, values in state.items():
             self._state[name][index[name]] = values
