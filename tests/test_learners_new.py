@@ -463,6 +463,25 @@ def test_the_fused_noise_estimate_is_the_reference_bit_for_bit(small_batches_fus
     np.testing.assert_array_equal(got["numba"], got["numpy"])
 
 
+
+def test_the_noise_estimate_of_errors_taken_as_rows_is_the_same():
+    """``update_rows`` (errors ``(N, 2)``, as the BOCPD steps take them) computes what ``update`` does
+    on the same errors axis-first, to the bit, for the groups of sixteen up to ``stop``."""
+    from driftlab.learners import noise_scale_kernel
+
+    streams, stop = 40, 32
+    rng = np.random.default_rng(23)
+    state = {form: (np.zeros((2, streams)), np.zeros((2, streams))) for form in ("axes", "rows")}
+    for t, e in enumerate(rng.standard_t(3, size=(60, streams, 2))):
+        count = np.full(streams, t) if t < 30 else np.arange(streams) + t
+        by_axes, by_rows = np.empty((2, streams)), np.full((2, streams), np.nan)
+        noise_scale_kernel.update(np.ascontiguousarray(e.T), count, *state["axes"], 20, by_axes)
+        noise_scale_kernel.update_rows(e, count, *state["rows"], 20, by_rows, stop)
+        np.testing.assert_array_equal(by_rows[:, :stop], by_axes[:, :stop])
+        assert np.isnan(by_rows[:, stop:]).all()  # the streams past stop are left to the caller
+        for a, b in zip(state["rows"], state["axes"]):
+            np.testing.assert_array_equal(a[:, :stop], b[:, :stop])
+
 # -- the adaptive Kalman filter's jumps (GPB1) -------------------------------------------------------
 
 
