@@ -110,7 +110,8 @@ def main() -> None:
     print(f"time per update at {args.robots:,} robots (median of {args.repeat} x fastest of {args.number} calls; "
           f"x IAM: the median of the {args.repeat} ratios to the IAM time measured next to it; kernels: "
           f"{kernel_name()})")
-    print(f"{'learner':<10} {'time':>10} {'x IAM':>7}  target <= {TARGET_RATIO:g}x")
+    width = max(len(name) for name in ["learner", *names])
+    print(f"{'learner':<{width}} {'time':>10} {'x IAM':>7}  target <= {TARGET_RATIO:g}x")
     worst, slowest = 0.0, "iam"
     for name in ["iam", *names]:
         t = float(np.median(times[name]))
@@ -118,7 +119,7 @@ def main() -> None:
         if ratio > worst:
             worst, slowest = ratio, name
         flag = "" if ratio <= TARGET_RATIO else "  over target"
-        print(f"{name:<10} {t * 1e6:8.0f} µs {ratio:6.1f}x{flag}")
+        print(f"{name:<{width}} {t * 1e6:8.0f} µs {ratio:6.1f}x{flag}")
     banks = {"(2, N): a value per robot and axis": (2, args.robots),
              f"({BOCPD().slots}, 2, N): bocpd run lengths": (BOCPD().slots, 2, args.robots)}
     print("one element-wise pass (np.multiply, out=) over:")
