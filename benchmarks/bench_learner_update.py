@@ -8,7 +8,8 @@ with IAM (the baseline) in every repetition, so a busy machine slows both alike:
 fastest of ``--number`` calls, in the steady state (after 120 updates: past the new learners'
 warm-ups); the printed time is its median over repetitions, and the ratio the median over
 repetitions of the learner's time over the IAM time measured just before it (paired, so that
-the VM's speed, which moves within minutes, is the same for both).  Target: every learner
+the VM's speed, which moves within minutes, is the same for both), the range of those ratios
+beside it.  Target: every learner
 within 10x of IAM.
 
 For scale it also prints the time of one element-wise NumPy pass (``np.multiply(a, b, out=c)``)
@@ -111,7 +112,7 @@ def main() -> None:
           f"x IAM: the median of the {args.repeat} ratios to the IAM time measured next to it; kernels: "
           f"{kernel_name()})")
     width = max(len(name) for name in ["learner", *names])
-    print(f"{'learner':<{width}} {'time':>10} {'x IAM':>7}  target <= {TARGET_RATIO:g}x")
+    print(f"{'learner':<{width}} {'time':>10} {'x IAM':>7} {'(range)':>13}  target <= {TARGET_RATIO:g}x")
     worst, slowest = 0.0, "iam"
     for name in ["iam", *names]:
         t = float(np.median(times[name]))
@@ -119,7 +120,8 @@ def main() -> None:
         if ratio > worst:
             worst, slowest = ratio, name
         flag = "" if ratio <= TARGET_RATIO else "  over target"
-        print(f"{name:<{width}} {t * 1e6:8.0f} µs {ratio:6.1f}x{flag}")
+        spread = f"({min(ratios[name]):.1f}–{max(ratios[name]):.1f}x)" if name in ratios else ""
+        print(f"{name:<{width}} {t * 1e6:8.0f} µs {ratio:6.1f}x {spread:>13}{flag}")
     banks = {"(2, N): a value per robot and axis": (2, args.robots),
              f"({BOCPD().slots}, 2, N): bocpd run lengths": (BOCPD().slots, 2, args.robots)}
     print("one element-wise pass (np.multiply, out=) over:")
