@@ -9,8 +9,7 @@ fastest of ``--number`` calls, in the steady state (after 120 updates: past the 
 warm-ups); the printed time is its median over repetitions, and the ratio the median over
 repetitions of the learner's time over the IAM time measured just before it (paired, so that
 the VM's speed, which moves within minutes, is the same for both), the range of those ratios
-beside it.  Target: every learner
-within 10x of IAM.
+beside it.  Target: every learner within 10x of IAM.
 
 For scale it also prints the time of one element-wise NumPy pass (``np.multiply(a, b, out=c)``)
 over the arrays each learner's step works on — one value per robot and axis, ``(2, N)``;

@@ -80,7 +80,7 @@ import numpy as np
 
 from driftlab.learners.bocpd import BOCPD, TINY
 from driftlab.learners.expf import exp32
-from driftlab.learners.logf import log1p32, log32
+from driftlab.learners.logf import LARGEST, TINY_NORMAL, log1p32, log32
 from driftlab.learners.stateful import Layout
 from driftlab.validate import check_number
 
@@ -131,10 +131,9 @@ def _run_sum(x: np.ndarray) -> np.ndarray:
 def _log_product(b: np.ndarray) -> np.ndarray:
     """``log(β_x β_y)`` (single precision, as double) of float32 ``β`` ``(runs, 2) + batch``: the log of
     the product where it is a normal float32 number (one logarithm), else ``log β_x + log β_y``."""
-    info = np.finfo(np.float32)
     with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
         product = b[:, 0] * b[:, 1]
-        normal = (product >= info.tiny) & (product <= info.max)
+        normal = (product >= TINY_NORMAL) & (product <= LARGEST)
         return np.where(normal, log32(np.where(normal, product, _F32(1.0))),
                         log32(b[:, 0]) + log32(b[:, 1])).astype(np.float64)
 

@@ -55,7 +55,6 @@ _L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7, _L8 = logf.P
 _F32 = np.float32
 _ONE, _HALF, _QUARTER, _ZERO = _F32(1.0), _F32(0.5), _F32(0.25), _F32(0.0)
 _F_SHIFT, _F_FIELD = np.int32(logf.EXPONENT_SHIFT), np.int32(logf.EXPONENT_FIELD)
-_TINY_NORMAL, _LARGEST = np.finfo(np.float32).tiny, np.finfo(np.float32).max
 
 
 @numba.njit(inline="always", **JIT_OPTIONS)
@@ -242,10 +241,10 @@ def _groups(stop, errors, r, w, n, m, b, logb, hazard, kappa, alpha0, tiny, far,
         #    every run grown — κ, m, β, log(β_x β_y) — or a new run in the least probable's place
         est0, est1 = estimate(work, _at(_U, 0, slots), _at(_G, 0, slots), slots, total, m, e0, e1, i)
         product = prior0 * prior1  # log(β₀_x β₀_y) by one logarithm where the product is a normal number
-        if simd.all_lanes(product >= _TINY_NORMAL) and simd.all_lanes(product <= _LARGEST):
+        if simd.all_lanes(product >= logf.TINY_NORMAL) and simd.all_lanes(product <= logf.LARGEST):
             log_prior = simd.to_f64(log32v(product))
         else:
-            normal = simd.where(product >= _TINY_NORMAL, product, _F32(np.inf)) <= _LARGEST
+            normal = simd.where(product >= logf.TINY_NORMAL, product, _F32(np.inf)) <= logf.LARGEST
             log_prior = simd.to_f64(simd.where(normal, log32v(simd.where(normal, product, _ONE)),
                                                log32v(prior0) + log32v(prior1)))
         low, high, merged = find_runs(work, _at(_U, 0, slots), slots, keep)

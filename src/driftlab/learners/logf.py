@@ -38,6 +38,8 @@ HALF_EXPONENT = np.int32(0x3F000000)
 TWO_23, TWO_23_BITS = _F32(2.0**23), np.int32(0x4B000000)
 #: The largest ``t`` :func:`log1p32` takes as it is (larger: this; its log is 69).
 T_MAX = _F32(1e30)
+#: float32's least and largest positive normal numbers (where one logarithm of a product will do).
+TINY_NORMAL, LARGEST = np.finfo(np.float32).tiny, np.finfo(np.float32).max
 #: The bits of ``2^−e`` for a float32 of exponent ``e`` in ``[1, 2)``: this less its exponent field.
 RECIPROCAL_EXPONENT = np.int32(254 << EXPONENT_SHIFT)
 EXPONENT_BITS = np.int32(EXPONENT_FIELD << EXPONENT_SHIFT)
